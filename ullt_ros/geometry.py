@@ -23,7 +23,7 @@ class Wing:
     semispan: float
     chord_fn: Callable[[np.ndarray], np.ndarray] = field(repr=False)
     planform: str = "custom"
-    mean_chord: float = field(init=False)
+    mean_chord: float | None = None      # exact value if known; else computed from c(y)
 
     def __post_init__(self):
         s = float(self.semispan)
@@ -35,15 +35,16 @@ class Wing:
         c = self.chord(-s * np.cos(z))
         if not np.all(np.isfinite(c)) or np.any(c <= 0):
             raise ValueError("chord must be finite and positive inside the span")
-        cbar = float(np.sum(_GL_W * c * np.sin(z)) * 0.25 * math.pi)
-        object.__setattr__(self, "mean_chord", cbar)
+        if self.mean_chord is None:
+            cbar = float(np.sum(_GL_W * c * np.sin(z)) * 0.25 * math.pi)
+            object.__setattr__(self, "mean_chord", cbar)
 
     # -- constructors ------------------------------------------------------------------------
     @classmethod
     def rectangular(cls, aspect_ratio: float, chord: float = 1.0) -> "Wing":
         _check_pos(aspect_ratio=aspect_ratio, chord=chord)
         return cls(0.5 * aspect_ratio * chord, lambda y: np.full(np.shape(y), float(chord)),
-                   "rectangular")
+                   "rectangular", float(chord))
 
     @classmethod
     def elliptic(cls, aspect_ratio: float, mean_chord: float = 1.0) -> "Wing":
@@ -51,7 +52,7 @@ class Wing:
         s = 0.5 * aspect_ratio * mean_chord
         c0 = 4.0 * mean_chord / math.pi
         return cls(s, lambda y: c0 * np.sqrt(np.clip(1.0 - (np.asarray(y) / s) ** 2, 0.0, None)),
-                   "elliptic")
+                   "elliptic", float(mean_chord))
 
     @classmethod
     def tapered(cls, aspect_ratio: float, taper: float, mean_chord: float = 1.0) -> "Wing":
@@ -60,7 +61,7 @@ class Wing:
         s = 0.5 * aspect_ratio * mean_chord
         root = 2.0 * mean_chord / (1.0 + taper)
         return cls(s, lambda y: root * (1.0 - (1.0 - taper) * np.abs(np.asarray(y)) / s),
-                   "tapered")
+                   "tapered", float(mean_chord))
 
     @classmethod
     def from_chord_samples(cls, y, chord, semispan: float | None = None) -> "Wing":
@@ -100,7 +101,8 @@ class Wing:
     def scaled(self, mean_chord: float) -> "Wing":
         """The same planform shape and AR with another mean chord."""
         f = mean_chord / self.mean_chord
-        return Wing(self.semispan * f, lambda y: f * self.chord(np.asarray(y) / f), self.planform)
+        return Wing(self.semispan * f, lambda y: f * self.chord(np.asarray(y) / f), self.planform,
+                    float(mean_chord))
 
     def tip_chord(self) -> float:
         return float(self.chord(np.array([self.semispan]))[0])

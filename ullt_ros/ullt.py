@@ -43,7 +43,7 @@ def default_stations(n: int) -> np.ndarray:
     """n span stations y/s, cosine-spaced midpoints (-cos((2j+1) pi/(2n))), symmetric."""
     if n < 1:
         raise ValueError("need at least one station")
-    return -np.cos((2 * np.arange(n) + 1) * np.pi / (2 * n))
+    return np.sin((2 * np.arange(n) + 1 - n) * np.pi / (2 * n))   # = -cos((2j+1) pi/(2n))
 
 
 @dataclass(frozen=True)
@@ -133,31 +133,27 @@ class ULLTSolver:
         w = self.wing
         return w.chord(-w.semispan * np.cos(zeta)) / w.mean_chord
 
-    def _gamma_over_chord(self, gm_even, gm_odd, zeta):
-        """Gamma/(U c) at zeta (limit taken at zero-chord tips)."""
-        N = self.n_terms
-        m_all = np.arange(1, 2 * N + 1)
-        g = np.zeros(2 * N, dtype=complex)
-        g[0::2], g[1::2] = gm_even, gm_odd
+    def _gamma_over_chord(self, coeff, zeta):
+        """Gamma/(U c) at zeta for coefficient columns ``coeff`` (2N, n): (len(zeta), n).
+
+        At a tip of zero chord the limit 4s sum_m Gamma_m U_{m-1}(cos zeta) / (c/sin zeta)."""
+        m_all = np.arange(1, 2 * self.n_terms + 1)
         sz = np.sin(zeta)
         c = self._chord_zeta(zeta)
         tip = sz < 1e-12
-        out = np.empty(zeta.shape, dtype=complex)
+        out = np.zeros((zeta.size, coeff.shape[1]), dtype=complex)
         inner = ~tip
         basis = np.sin(np.outer(zeta[inner], m_all))
         # real BLAS products (a float @ complex matmul falls back to a slow loop)
-        out[inner] = 4 * self.s * (basis @ g.real + 1j * (basis @ g.imag)) / c[inner]
-        if tip.any():
+        out[inner] = 4 * self.s * (basis @ coeff.real + 1j * (basis @ coeff.imag)) \
+            / c[inner, None]
+        if tip.any() and self.wing.tip_chord() == 0.0:
             zt = zeta[tip]
             sign = np.where(zt < 1.0, 1.0, -1.0)         # cos(zeta) at the tip
             ratio = m_all * sign[:, None] ** (m_all - 1)  # sin(m z)/sin z at z = 0 or pi
-            s_tip = ratio @ g
-            # chord / sin(zeta) at the tip: infinite if the tip chord is finite
             eps = 1e-7
-            zn = np.where(zt < 1.0, eps, np.pi - eps)
-            q = self._chord_zeta(zn) / math.sin(eps)
-            finite_tip = self._chord_zeta(zt) > 0
-            out[tip] = np.where(finite_tip, 0.0, 4 * self.s * s_tip / q)
+            q = self._chord_zeta(np.where(zt < 1.0, eps, np.pi - eps)) / math.sin(eps)
+            out[tip] = 4 * self.s * (ratio @ coeff) / q[:, None]
         return out
 
     # -- the solver ------------------------------------------------------------------------
@@ -215,35 +211,36 @@ class ULLTSolver:
                 coeffs[parity] = np.zeros(b.shape, dtype=complex)
             else:
                 coeffs[parity] = np.linalg.solve(self._matrix(k, parity), b)
-        # evaluation points: stations, then span-integration nodes
+        coeff = np.zeros((2 * self.n_terms, len(motions)), dtype=complex)
+        coeff[0::2], coeff[1::2] = coeffs["even"], coeffs["odd"]
+        # evaluation points: stations, then span-integration nodes; arrays (points, motions)
         z_st = np.arccos(np.clip(-st, -1.0, 1.0))
         z_all = np.concatenate([z_st, self._int_zeta])
         y_all = -wing.semispan * np.cos(z_all)
         c_all = self._chord_zeta(z_all)
-        c_eval = np.maximum(c_all, _C_FLOOR)
-        k_all = k * c_eval
+        k_all = (k * np.maximum(c_all, _C_FLOOR))[:, None]
         g2ik_all = circulation_g_over_2ik(k_all)
+        kin = [mo.section_kinematics(wing, y_all) for mo in motions]
+        h = np.stack([q[0] for q in kin], axis=1)
+        a = np.stack([q[1] for q in kin], axis=1)
+        v = 2j * k * h / wing.mean_chord                      # i omega h_mid / U
+        goc = self._gamma_over_chord(coeff, z_all)            # Gamma/(U c)
+        v_eff = goc / g2ik_all + (1 + 0.5j * k_all) * a
+        r = section_response(k_all, alpha=a, heave_velocity=v_eff, xm=xm)
         n_st = st.size
-        wts = self._int_w * np.sin(self._int_zeta)
-        c_int = c_all[n_st:]
+        wts = (self._int_w * np.sin(self._int_zeta))[:, None]
+        c_int = c_all[n_st:, None]
+        CL = 0.5 * np.sum(wts * r.cl[n_st:] * c_int, axis=0)
+        CM = 0.5 * np.sum(wts * r.cm[n_st:] * c_int ** 2, axis=0)
+        dw = (v - v_eff)[:n_st]                               # i omega F / U
+        F = dw / (2j * k) if k > 0 else np.full(dw.shape, np.nan + 0j)
+        gamma = (goc * c_all[:, None])[:n_st]
         out = []
         for j, mo in enumerate(motions):
-            ge, go = coeffs["even"][:, j], coeffs["odd"][:, j]
-            h, a = mo.section_kinematics(wing, y_all)
-            v = 2j * k * h / wing.mean_chord                 # i omega h_mid / U
-            goc = self._gamma_over_chord(ge, go, z_all)       # Gamma/(U c)
-            v_eff = goc / g2ik_all + (1 + 0.5j * k_all) * a
-            r = section_response(k_all, alpha=a, heave_velocity=v_eff, xm=xm)
-            CL = 0.5 * np.sum(wts * r.cl[n_st:] * c_int)
-            CM = 0.5 * np.sum(wts * r.cm[n_st:] * c_int ** 2)
-            dw = (v - v_eff)[:n_st]                           # i omega F / U
-            F = dw / (2j * k) if k > 0 else np.full(n_st, np.nan + 0j)
-            coeff = np.zeros(2 * self.n_terms, dtype=complex)
-            coeff[0::2], coeff[1::2] = ge, go
             out.append(Solution(
                 k=k, nu=2 * k * s, aspect_ratio=wing.aspect_ratio, planform=wing.planform,
-                motion=mo.name, xm=xm, CL=complex(CL), CM=complex(CM), stations=st.copy(),
-                gamma=(goc * c_all)[:n_st], downwash=dw, F=F,
-                cl=r.cl[:n_st], cm=r.cm[:n_st], lesp=r.lesp[:n_st],
-                coefficients=coeff, n_terms=self.n_terms))
+                motion=mo.name, xm=xm, CL=complex(CL[j]), CM=complex(CM[j]),
+                stations=st.copy(), gamma=gamma[:, j], downwash=dw[:, j], F=F[:, j],
+                cl=r.cl[:n_st, j], cm=r.cm[:n_st, j], lesp=r.lesp[:n_st, j],
+                coefficients=coeff[:, j].copy(), n_terms=self.n_terms))
         return out

@@ -1,0 +1,28 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'ullt_ros'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+    ],
+    install_requires=['numpy', 'scipy'],
+    zip_safe=True,
+    maintainer='ullt_ros maintainer',
+    maintainer_email='maintainer@example.com',
+    description='Real-time unsteady lifting-line (ULLT) wing load and LEV-onset estimator for ROS 2',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'ullt_solve = ullt_ros.solve:main',
+            'ullt_demo = ullt_ros.demo:main',
+        ],
+    },
+)

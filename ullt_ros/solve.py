@@ -1,0 +1,150 @@
+"""Command-line ULLT solver: ``python -m ullt_ros.solve`` (console script ``ullt_solve``).
+
+With no arguments it solves the paper's case: rectangular wing, AR 3, heave, k = 0.4.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+import numpy as np
+
+from .conventions import CONVENTIONS, LESP_CRITICAL_PAPER
+from .geometry import Wing
+from .motion import flap, heave, pitch
+from .ullt import DEFAULT_TERMS, ULLTSolver, default_stations
+
+PLANFORMS = ("rectangular", "elliptic", "tapered")
+MOTIONS = ("heave", "pitch", "flap")
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):            # one clear line, exit 2, no usage dump
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _positive(name):
+    def conv(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}")
+        if not (math.isfinite(v) and v > 0):
+            raise argparse.ArgumentTypeError(f"{name} must be positive and finite, got {text}")
+        return v
+    return conv
+
+
+def _nonneg(name):
+    def conv(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}")
+        if not (math.isfinite(v) and v >= 0):
+            raise argparse.ArgumentTypeError(f"{name} must be >= 0 and finite, got {text}")
+        return v
+    return conv
+
+
+def _fraction(name):
+    def conv(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}")
+        if not (0.0 <= v <= 1.0):
+            raise argparse.ArgumentTypeError(f"{name} must be a chord fraction in [0, 1], got {text}")
+        return v
+    return conv
+
+
+def _count(name, lo):
+    def conv(text):
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}")
+        if v < lo:
+            raise argparse.ArgumentTypeError(f"{name} must be >= {lo}, got {v}")
+        return v
+    return conv
+
+
+def add_wing_options(p: argparse.ArgumentParser) -> None:
+    """Wing options shared by the command-line tools."""
+    p.add_argument("--planform", choices=PLANFORMS, default="rectangular")
+    p.add_argument("--aspect-ratio", type=_positive("--aspect-ratio"), default=3.0,
+                   help="AR = (2s)^2 / area (default 3)")
+    p.add_argument("--taper", type=_positive("--taper"), default=0.5,
+                   help="tip/root chord ratio for --planform tapered (default 0.5)")
+    p.add_argument("--terms", type=_count("--terms", 1), default=DEFAULT_TERMS,
+                   help=f"Fourier terms per symmetry (default {DEFAULT_TERMS})")
+    p.add_argument("--stations", type=_count("--stations", 1), default=9,
+                   help="number of span stations reported (cosine spaced, default 9)")
+    p.add_argument("--xm", type=_fraction("--xm"), default=0.5,
+                   help="moment reference, chord fraction from the leading edge (default 0.5)")
+    p.add_argument("--pivot", type=_fraction("--pivot"), default=0.25,
+                   help="pitch pivot, chord fraction from the leading edge (default 0.25)")
+
+
+def wing_from_args(args, mean_chord: float = 1.0) -> Wing:
+    if args.planform == "rectangular":
+        return Wing.rectangular(args.aspect_ratio, mean_chord)
+    if args.planform == "elliptic":
+        return Wing.elliptic(args.aspect_ratio, mean_chord)
+    return Wing.tapered(args.aspect_ratio, args.taper, mean_chord)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="ullt_solve", description=(
+        "Frequency-domain unsteady lifting-line solution (Sclavounos) for one wing: "
+        "complex amplitudes of C_L, C_M and spanwise C_l, C_m, LESP per unit motion."))
+    add_wing_options(p)
+    p.add_argument("--k", type=_nonneg("--k"), nargs="+", default=[0.4],
+                   help="chord reduced frequency omega cbar/(2U), one or several (default 0.4)")
+    p.add_argument("--motion", choices=MOTIONS, default="heave",
+                   help="heave per h0* = h0/cbar, pitch per rad about --pivot, flap per rad")
+    p.add_argument("--json", action="store_true", help="one JSON object per k, one per line")
+    return p
+
+
+def _fmt(z: complex) -> str:
+    return f"{abs(z):9.4f} {math.degrees(np.angle(z)):8.2f}"
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    wing = wing_from_args(args)
+    motion = {"heave": heave(), "pitch": pitch(args.pivot), "flap": flap()}[args.motion]
+    solver = ULLTSolver(wing, n_terms=args.terms)
+    stations = default_stations(args.stations)
+    for k in args.k:
+        sol = solver.solve(k, motion, stations=stations, xm=args.xm)
+        if args.json:
+            print(json.dumps(sol.to_dict()))
+            continue
+        unit = {"heave": "per unit h0* = h0/cbar", "pitch": f"per rad about x_p = {args.pivot:g}",
+                "flap": "per rad (tips up)"}[args.motion]
+        print(f"ULLT  {wing.planform} AR {wing.aspect_ratio:g}  {args.motion} {unit}")
+        print(f"k = {k:g}  nu = {sol.nu:g}  moments about x_m = {args.xm:g}  "
+              f"{args.terms} terms")
+        print(f"  C_L  |amp| {abs(sol.CL):.5f}  phase {math.degrees(np.angle(sol.CL)):8.3f} deg"
+              f"  ({sol.CL.real:+.5f} {sol.CL.imag:+.5f}i)")
+        print(f"  C_M  |amp| {abs(sol.CM):.5f}  phase {math.degrees(np.angle(sol.CM)):8.3f} deg"
+              f"  ({sol.CM.real:+.5f} {sol.CM.imag:+.5f}i)")
+        print("     y/s      |C_l|   ph[deg]     |C_m|   ph[deg]    |LESP|   ph[deg]")
+        for y, cl, cm, le in zip(sol.stations, sol.cl, sol.cm, sol.lesp):
+            print(f"  {y:+7.4f} {_fmt(cl)} {_fmt(cm)} {_fmt(le)}")
+        peak = float(np.max(np.abs(sol.lesp)))
+        if peak > 0 and args.motion == "heave":
+            print(f"  LEV expected (max |LESP| > {LESP_CRITICAL_PAPER}) for h0* > "
+                  f"{LESP_CRITICAL_PAPER / peak:.4f}")
+        print(f"  conventions: {CONVENTIONS}\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
