@@ -76,9 +76,8 @@ class TransferTable:
             sols = solver.solve_many(k, motions, stations=st, xm=xm)
             for i, sol in enumerate(sols):
                 data[i, :, j] = np.concatenate([[sol.CL, sol.CM], sol.cl, sol.cm, sol.lesp])
-        # k = 0: displacement modes give 0; store their per-velocity limit from the next point
-        norm = _normalizer(k_grid)
-        data[_DISPLACEMENT] /= norm
+        # displacement modes are stored per unit velocity; at k = 0 (no load) take the limit
+        data[_DISPLACEMENT] /= np.where(k_grid > 0, 2j * k_grid, 1.0)
         if k_grid[0] == 0.0:
             sols = solver.solve_many(1e-7 * k_max, motions[::2], stations=st, xm=xm)
             for i, sol in zip((0, 2), sols):
@@ -95,11 +94,7 @@ class TransferTable:
         k = np.atleast_1d(np.asarray(k, dtype=float))
         kc = np.clip(k, 0.0, self.k_max)
         d = self._spline(np.sqrt(kc / self.k_max))
-        d[_DISPLACEMENT] *= _normalizer(kc)
+        d[_DISPLACEMENT] *= 2j * kc           # displacement modes give no load at k = 0
         n = self.stations.size
         return TransferValues(k=kc, CL=d[:, 0], CM=d[:, 1], cl=d[:, 2:2 + n],
                               cm=d[:, 2 + n:2 + 2 * n], lesp=d[:, 2 + 2 * n:])
-
-
-def _normalizer(k):
-    return np.where(np.asarray(k) > 0, 2j * np.asarray(k), 1.0)
