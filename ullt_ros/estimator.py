@@ -204,13 +204,20 @@ def _lin_fit(beta, k, H):
 # the estimator
 # ------------------------------------------------------------------------------------------
 class LoadEstimator:
-    """Streaming estimator; one instance per wing. Not thread-safe: call from one thread."""
+    """Streaming estimator; one instance per wing. Not thread-safe: call from one thread.
+
+    Per-sample work is a few small numpy operations; the harmonic mode refits its window
+    ``refits_per_cycle`` times a cycle (least squares over at most 256 samples)."""
+
+    _INVALID = int(Status.WARMING_UP | Status.UNLOCKED | Status.SPEED_TOO_LOW
+                   | Status.FREQUENCY_OUT_OF_RANGE | Status.MODEL_REBUILDING)
 
     def __init__(self, config: EstimatorConfig, table: TransferTable | None = None,
-                 model: StateSpaceModel | None = None):
+                 model: StateSpaceModel | None = None, refits_per_cycle: int = 4):
         self.config = config
         self.wing = config.wing
         self.cbar = config.wing.mean_chord
+        self.refits_per_cycle = int(refits_per_cycle)
         self.table = table or TransferTable.build(
             config.wing, k_max=config.k_max, n_k=config.n_k, stations=config.stations,
             pivot=config.pivot, xm=config.xm, n_terms=config.n_terms)
@@ -220,13 +227,17 @@ class LoadEstimator:
             self.model = model or StateSpaceModel.fit(self.table, config.n_lags)
             m = self.model
             L = m.beta.size
-            # output matrix acting on z = [u(3), u'(3), u''(3), x(3L)]
-            self._M = np.concatenate([m.E0, m.E1, m.E2, m.C.reshape(m.C.shape[0], 3 * L)],
-                                     axis=1)
+            # output matrix acting on z = [u(3), u'(3), u''(3), x(3L)] (x mode-major)
+            # outputs = Mq [u, u', u''] + Mx x, with x the lag states (mode-major)
+            self._Mq = np.ascontiguousarray(np.concatenate([m.E0, m.E1, m.E2], axis=1))
+            self._Mx = np.ascontiguousarray(m.C.reshape(m.C.shape[0], 3 * L))
+            self._beta3 = np.tile(m.beta, 3)
+            self._n_out = self._Mq.shape[0]
         self.reset()
 
     # -- state ---------------------------------------------------------------------------
     def reset(self) -> None:
+        """Forget every sample (start from rest)."""
         cap = self.config.max_window_samples
         self._t = np.empty(cap)
         self._q = np.empty((cap, 3))
@@ -241,23 +252,28 @@ class LoadEstimator:
         self._since_fit = 0
         self._refit_every = 8
         self._locked = False
-        self._status_h = Status.WARMING_UP
+        self._status_h = int(Status.WARMING_UP)
         self._lesp_amp = None
         self._harm = None
-        self._period_hist = []
+        self._nh = None
         # state space
         self._x = None
-        self._hist = []             # last samples (t, q) for derivative estimates
+        self._hist = []             # last four (t, q) for derivative estimates
+        self._ds_cache = (math.nan, None)
 
     @property
     def n_outputs(self) -> int:
         return 2 + 3 * self.n_st
 
+    @property
+    def locked(self) -> bool:
+        return self._locked
+
     # -- validation ----------------------------------------------------------------------
     def _check(self, t, q, U):
         if not math.isfinite(t):
             raise RejectedSample("non_finite", f"sample time {t!r} is not finite")
-        if not all(math.isfinite(v) for v in q):
+        if not (math.isfinite(q[0]) and math.isfinite(q[1]) and math.isfinite(q[2])):
             raise RejectedSample("non_finite", f"kinematics {tuple(q)!r} not finite at t={t:.6f}")
         if not math.isfinite(U) or U <= 0:
             raise RejectedSample("bad_speed", f"freestream speed {U!r} m/s must be finite and > 0")
@@ -271,37 +287,37 @@ class LoadEstimator:
                speed: float | None = None, rates=None, accels=None) -> LoadEstimate:
         """Take one sample (SI units, radians) and return the loads at time ``t``.
 
-        ``rates`` / ``accels``: optional (heave, pitch, flap) derivatives; NaN entries or None
-        mean "estimate". Raises ``RejectedSample`` (the estimator state is unchanged) for a
-        sample that cannot be used.
+        ``speed``: U [m/s] (None or NaN: the configured default). ``rates`` / ``accels``:
+        optional (heave, pitch, flap) derivatives [m/s, rad/s; m/s^2, rad/s^2]; None or NaN
+        entries are estimated. Raises ``RejectedSample`` (the state is unchanged) for a sample
+        that cannot be used.
         """
-        U = self.config.speed if speed is None or (isinstance(speed, float) and math.isnan(speed)) \
-            else float(speed)
+        U = self.config.speed if speed is None or speed != speed else float(speed)
         t = float(t)
         q = (float(heave) / self.cbar, float(pitch), float(flap))
         self._check(t, q, U)
         self._last_t = t
         self._count += 1
-        if self.config.mode == "harmonic":
+        if self.model is None:
             return self._update_harmonic(t, q, U)
         return self._update_state_space(t, q, U, rates, accels)
 
     # -- helpers ---------------------------------------------------------------------------
-    def _dimensional(self, t, U, out, status, k, lesp_amp=None, harm=None) -> LoadEstimate:
+    def _estimate(self, t, U, out, status, k, lesp_amp=None, harm=None) -> LoadEstimate:
         n = self.n_st
-        CL, CM = out[0], out[1]
-        cl, cm, lesp = out[2:2 + n], out[2 + n:2 + 2 * n], out[2 + 2 * n:]
-        qS = 0.5 * self.config.density * U * U * self.wing.area
-        if status & (Status.WARMING_UP | Status.UNLOCKED | Status.SPEED_TOO_LOW
-                     | Status.FREQUENCY_OUT_OF_RANGE | Status.MODEL_REBUILDING):
+        if status & self._INVALID:
             nan = np.full(n, np.nan)
-            return LoadEstimate(t, math.nan, math.nan, math.nan, math.nan, nan, nan.copy(),
-                                nan.copy(), np.zeros(n, bool), False, status, U, k,
-                                _freq(k, U, self.cbar), None, None)
+            return LoadEstimate(t, math.nan, math.nan, math.nan, math.nan, nan, nan, nan,
+                                np.zeros(n, bool), False, _status(status), U, k,
+                                _freq(k, U, self.cbar))
+        CL = float(out[0])
+        CM = float(out[1])
+        lesp = out[2 + 2 * n:]
         flags = np.abs(lesp) > self.config.lesp_critical
-        return LoadEstimate(t, float(CL), float(CM), float(qS * CL), float(qS * self.cbar * CM),
-                            cl, cm, lesp, flags, bool(flags.any()), status, U, k,
-                            _freq(k, U, self.cbar), lesp_amp, harm)
+        qS = 0.5 * self.config.density * U * U * self.wing.area
+        return LoadEstimate(t, CL, CM, qS * CL, qS * self.cbar * CM, out[2:2 + n],
+                            out[2 + n:2 + 2 * n], lesp, flags, bool(flags.any()),
+                            _status(status), U, k, _freq(k, U, self.cbar), lesp_amp, harm)
 
     def _push(self, t, q, U):
         cap = self._t.size
@@ -321,20 +337,18 @@ class LoadEstimator:
     def _update_harmonic(self, t, q, U) -> LoadEstimate:
         self._push(t, q, U)
         self._since_fit += 1
-        if self._since_fit >= self._refit_every or self._Z is None:
+        if self._since_fit >= self._refit_every:
             self._refit()
             self._since_fit = 0
         status = self._status_h
         if U < self.config.min_speed:
             status |= Status.SPEED_TOO_LOW
-        k = self._omega * self.cbar / (2 * U) if math.isfinite(self._omega) else math.nan
+        om = self._omega
+        k = om * self.cbar / (2 * U) if om == om else math.nan
         if self._Z is None or status:
-            return self._dimensional(t, U, np.zeros(self.n_outputs),
-                                     status or Status.WARMING_UP, k)
-        N = self._Z.shape[1] - 1
-        ph = np.exp(1j * self._omega * (t - self._t_ref) * np.arange(N + 1))
-        out = (self._Z @ ph).real
-        return self._dimensional(t, U, out, status, k, self._lesp_amp, self._harm)
+            return self._estimate(t, U, None, status or int(Status.WARMING_UP), k)
+        out = (self._Z @ np.exp((1j * om * (t - self._t_ref)) * self._nh)).real
+        return self._estimate(t, U, out, 0, k, self._lesp_amp, self._harm)
 
     def _refit(self) -> None:
         cfg = self.config
@@ -342,84 +356,83 @@ class LoadEstimator:
         t = self._t[:n]
         q = self._q[:n]
         self._Z = None
+        self._refit_every = 8
         if n < 16:
-            self._status_h = Status.WARMING_UP
+            self._status_h = int(Status.WARMING_UP)
             return
-        # dominant channel, measured in "load-equivalent" units (heave per h0*, angles in rad)
+        # dominant channel (heave per h0*, angles in rad)
         dev = q - q.mean(axis=0)
         ch = int(np.argmax(np.abs(dev).max(axis=0)))
         x = dev[:, ch]
-        amp = np.abs(x).max()
+        amp = float(np.abs(x).max())
         if amp == 0.0:
-            self._status_h = Status.WARMING_UP       # no motion: nothing periodic to lock on
+            self._status_h = int(Status.WARMING_UP)   # no motion: nothing periodic to lock on
             return
         tc = _upward_crossings(t, x, 0.1 * amp)
         if tc.size < 2:
-            self._status_h = Status.WARMING_UP
+            self._status_h = int(Status.UNLOCKED if self._locked else Status.WARMING_UP)
             return
         periods = np.diff(tc)
-        # a period change: keep only the cycles at the new period
-        if periods.size >= 2:
-            ref = np.median(periods[:-1])
+        if periods.size >= 2:                        # a period change: keep the new cycles
+            ref = float(np.median(periods[:-1]))
             if abs(periods[-1] - ref) > 0.03 * ref:
-                keep = t >= tc[-2] - 1e-12
-                self._trim(keep)
-                self._status_h = Status.UNLOCKED
+                self._trim(t >= tc[-2] - 1e-12)
+                self._status_h = int(Status.UNLOCKED)
                 self._locked = False
                 return
         T = float(np.mean(periods))
         omega = 2 * math.pi / T
-        # window: the last window_cycles cycles
-        span = t[-1] - t[0]
         need = cfg.window_cycles * T
-        if span < need * 0.999:
-            self._status_h = Status.UNLOCKED if self._locked else Status.WARMING_UP
-            self._omega = omega
+        self._omega = omega
+        if t[-1] - t[0] < need * 0.999:
+            self._status_h = int(Status.UNLOCKED if self._locked else Status.WARMING_UP)
+            self._refit_every = max(1, min(64, int(n / max(t[-1] - t[0], 1e-12) * T / 8)))
             return
-        start = np.searchsorted(t, t[-1] - need)
-        if start > 0 and start > n // 2:
-            self._trim(np.arange(n) >= start - 1)
+        start = int(np.searchsorted(t, t[-1] - need))
+        if start > n // 2:                           # bound the buffer to about one window
+            self._trim(np.arange(n) >= max(start - 1, 0))
             n = self._n
             t, q = self._t[:n], self._q[:n]
             start = 1
         tw, qw = t[start:], q[start:]
+        stride = max(1, tw.size // 256)
+        sel = slice(tw.size - 1 - stride * ((tw.size - 1) // stride), None, stride)
         t_ref = float(tw[-1])
         N = cfg.n_harmonics
-        omega, coef, rel_res = _harmonic_fit(tw - t_ref, qw, omega, N)
+        if self._locked and math.isfinite(self._omega_fit):
+            omega = self._omega_fit                  # warm start from the last fit
+        omega, Q, rel_res = _harmonic_fit(tw[sel] - t_ref, qw[sel], omega, N)
         Uw = float(self._u[start:n].mean())
-        k0 = omega * self.cbar / (2 * Uw)
-        ks = k0 * np.arange(N + 1)
+        ks = (omega * self.cbar / (2 * Uw)) * np.arange(N + 1)
         self._omega = omega
         self._t_ref = t_ref
-        status = Status.OK
-        if ks[1] > self.table.k_max or ks[1] <= 0:
-            self._status_h = Status.FREQUENCY_OUT_OF_RANGE
+        spc = (tw.size - 1) / (tw[-1] - tw[0]) * (2 * math.pi / omega)   # samples per cycle
+        self._refit_every = int(max(1, min(4096, spc // self.refits_per_cycle)))
+        if not (0 < ks[1] <= self.table.k_max):
+            self._status_h = int(Status.FREQUENCY_OUT_OF_RANGE)
             return
         if rel_res > 0.05:
-            self._status_h = Status.UNLOCKED
+            self._status_h = int(Status.UNLOCKED)
             self._locked = False
             return
-        # harmonics above the table's range are dropped if they carry (almost) nothing
-        Q = coef                                            # (N+1, 3) complex amplitudes
-        over = ks > self.table.k_max
+        over = ks > self.table.k_max                # harmonics above the table: must be ~empty
         if over.any():
             if np.abs(Q[over]).max() > 0.01 * np.abs(Q[1:]).max():
-                self._status_h = Status.FREQUENCY_OUT_OF_RANGE
+                self._status_h = int(Status.FREQUENCY_OUT_OF_RANGE)
                 return
             Q = Q.copy()
             Q[over] = 0
         H = _stack_outputs(self.table.evaluate(ks))         # (n_out, 3, N+1)
         self._Z = Z = np.einsum("omn,nm->on", H, Q)         # output amplitude per harmonic
-        # cycle peak of |LESP| per section
-        phase = np.exp(1j * np.outer(np.arange(N + 1), np.linspace(0, 2 * math.pi, 64,
-                                                                    endpoint=False)))
-        lesp_t = (Z[2 + 2 * self.n_st:] @ phase).real
-        self._lesp_amp = np.abs(lesp_t).max(axis=1)
+        self._nh = np.arange(N + 1, dtype=float)
+        phase = np.exp(1j * np.outer(self._nh, np.linspace(0, 2 * math.pi, 64, endpoint=False)))
+        self._lesp_amp = np.abs((Z[2 + 2 * self.n_st:] @ phase).real).max(axis=1)
         self._harm = Q.T.copy()
+        self._omega_fit = omega
         self._locked = True
-        self._status_h = status
-        spc = max(1.0, (tw.size - 1) / (tw[-1] - tw[0]) * T)   # samples per cycle
-        self._refit_every = int(max(1, min(256, spc // 16)))
+        self._status_h = 0
+
+    _omega_fit = math.nan
 
     def _trim(self, keep: np.ndarray) -> None:
         idx = np.flatnonzero(keep)
@@ -431,72 +444,103 @@ class LoadEstimator:
 
     # -- state-space mode ----------------------------------------------------------------
     def _update_state_space(self, t, q, U, rates, accels) -> LoadEstimate:
-        m = self.model
-        u = np.asarray(q)
-        status = Status.OK
+        status = 0
         if U < self.config.min_speed:
             status |= Status.SPEED_TOO_LOW
         hist = self._hist
-        hist.append((t, u))
+        hist.append((t, q))
         if len(hist) > 4:
             del hist[0]
-        # derivatives in time, then in reduced time s = 2 U t / cbar
-        d1 = _given(rates, self.cbar)
-        d2 = _given(accels, self.cbar)
-        if d1 is None or np.isnan(d1).any() or d2 is None or np.isnan(d2).any():
+        ts = self.cbar / (2.0 * U)                   # d/ds = ts d/dt, s = 2 U t / cbar
+        r = _scaled(rates, self.cbar)
+        acc = _scaled(accels, self.cbar)
+        if r is None or acc is None or _has_nan(r) or _has_nan(acc):
             if len(hist) < 4:
                 status |= Status.WARMING_UP
-                e1 = e2 = np.zeros(3)
+                est1 = est2 = (0.0, 0.0, 0.0)
             else:
-                e1, e2 = _endpoint_derivatives(hist)
-            d1 = e1 if d1 is None else np.where(np.isnan(d1), e1, d1)
-            d2 = e2 if d2 is None else np.where(np.isnan(d2), e2, d2)
-        ts = self.cbar / (2.0 * U)
-        r = d1 * ts                               # u' = du/ds
-        if self._x is None:                       # at rest before the first sample
-            self._x = np.zeros((3, m.beta.size))
+                est1, est2 = _endpoint_derivatives(hist)
+            r = est1 if r is None else tuple(e if v != v else v for v, e in zip(r, est1))
+            acc = est2 if acc is None else tuple(e if v != v else v for v, e in zip(acc, est2))
+        r = (r[0] * ts, r[1] * ts, r[2] * ts)          # u' = du/ds
+        ts2 = ts * ts
+        v = q + r + (acc[0] * ts2, acc[1] * ts2, acc[2] * ts2)
+        if self._x is None:                          # at rest before the first sample
+            self._x = np.zeros(self._beta3.size)
+            out = self._Mq @ np.array(v)
         else:
             t0, r0 = self._prev
             ds = (t - t0) / ts
-            bd = m.beta * ds
-            phi = np.exp(-bd)
-            a = -np.expm1(-bd) / m.beta
-            b = (ds - a) / bd
-            self._x = phi * self._x + a * r0[:, None] + b * (r - r0)[:, None]
+            if not abs(ds - self._ds_cache[0]) <= 1e-7 * ds:      # new step length
+                self._ds_cache = (ds, self._step_matrix(ds))
+            # one product gives the outputs and the new lag states: [out; x1] = G [x0, v, r0]
+            res = self._ds_cache[1] @ np.concatenate((self._x, v, r0))
+            out = res[:self._n_out]
+            self._x = res[self._n_out:]
         self._prev = (t, r)
-        z = np.concatenate([u, r, d2 * ts * ts, self._x.ravel()])
-        out = self._M @ z
-        return self._dimensional(t, U, out, status, math.nan)
+        return self._estimate(t, U, out, status, math.nan)
+
+    def _step_matrix(self, ds):
+        """G with [outputs; x1] = G [x0, u, u', u'', u'_0] for one exact step of length ds.
+
+        x' = -beta x + u'(s) with u' linear over the step (first-order hold):
+        x1 = phi x0 + (a - c1) u'_0 + c1 u'_1, a = (1 - phi)/beta, c1 = (ds - a)/(beta ds)."""
+        beta = self._beta3
+        nx, L = beta.size, beta.size // 3
+        bd = beta * ds
+        phi = np.exp(-bd)
+        a = -np.expm1(-bd) / beta
+        c1 = (ds - a) / bd
+        mode = np.repeat(np.arange(3), L)
+        S = np.zeros((nx, nx + 12))                  # x1 = S [x0, u, u', u'', u'_0]
+        S[np.arange(nx), np.arange(nx)] = phi
+        S[np.arange(nx), nx + 3 + mode] = c1
+        S[np.arange(nx), nx + 9 + mode] = a - c1
+        O = self._Mx @ S                             # outputs from the new states
+        O[:, nx:nx + 9] += self._Mq
+        return np.ascontiguousarray(np.concatenate([O, S], axis=0))
 
 
 def _freq(k, U, cbar):
-    return k * 2 * U / cbar / (2 * math.pi) if math.isfinite(k) else math.nan
+    return k * 2 * U / cbar / (2 * math.pi) if k == k else math.nan
 
 
-def _given(v, cbar):
+_STATUS = {}
+
+
+def _status(bits: int) -> Status:
+    s = _STATUS.get(bits)
+    if s is None:
+        s = _STATUS[bits] = Status(bits)
+    return s
+
+
+def _has_nan(v) -> bool:
+    return v[0] != v[0] or v[1] != v[1] or v[2] != v[2]
+
+
+def _scaled(v, cbar):
+    """(heave/cbar, pitch, flap) derivative tuple, or None."""
     if v is None:
         return None
-    a = np.array(v, dtype=float)
-    a[0] /= cbar
-    return a
+    return (float(v[0]) / cbar, float(v[1]), float(v[2]))
 
 
 def _endpoint_derivatives(hist):
     """First and second time derivatives at the last of four samples (cubic interpolant)."""
-    t = np.array([h[0] for h in hist])
-    Y = np.array([h[1] for h in hist])                 # (4, 3)
-    x = t - t[-1]
-    # Lagrange basis derivatives at x = 0 for nodes x_j (x_3 = 0)
-    w1 = np.empty(4)
-    w2 = np.empty(4)
-    for j in range(4):
-        others = [x[i] for i in range(4) if i != j]
-        den = np.prod([x[j] - o for o in others])
-        a, b, c = others
-        # L_j(x) = (x-a)(x-b)(x-c)/den
-        w1[j] = (a * b + a * c + b * c) / den           # derivative at 0
-        w2[j] = -2.0 * (a + b + c) / den                # second derivative at 0
-    return w1 @ Y, w2 @ Y
+    (t0, q0), (t1, q1), (t2, q2), (t3, q3) = hist
+    a, b, c = t0 - t3, t1 - t3, t2 - t3          # nodes relative to the last one (at 0)
+    # Lagrange basis L_j(x) = prod_{i != j} (x - x_i)/(x_j - x_i): derivatives at x = 0
+    da = a * (a - b) * (a - c)
+    db = b * (b - a) * (b - c)
+    dc = c * (c - a) * (c - b)
+    w1 = (b * c / da, a * c / db, a * b / dc)
+    w2 = (-2.0 * (b + c) / da, -2.0 * (a + c) / db, -2.0 * (a + b) / dc)
+    w1_3 = -(1.0 / a + 1.0 / b + 1.0 / c)
+    w2_3 = 2.0 * (1.0 / (a * b) + 1.0 / (a * c) + 1.0 / (b * c))
+    d1 = tuple(w1[0] * q0[m] + w1[1] * q1[m] + w1[2] * q2[m] + w1_3 * q3[m] for m in range(3))
+    d2 = tuple(w2[0] * q0[m] + w2[1] * q1[m] + w2[2] * q2[m] + w2_3 * q3[m] for m in range(3))
+    return d1, d2
 
 
 def _upward_crossings(t, x, hyst):
