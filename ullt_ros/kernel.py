@@ -35,8 +35,8 @@ P_AT_ZERO = complex(-(math.pi / 2 - 1), math.log(2.0) - 1)
 
 _X_SMALL = 1.0        # below: Q = alpha ln x + beta
 _X_LARGE = 1024.0     # above: asymptotic series
-_DEG_SMALL = 28
-_DEG_PANEL = 24
+_DEG_SMALL = 13      # Chebyshev tails below 1e-14 (entire functions)
+_DEG_PANEL = 20
 
 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(160)
@@ -93,26 +93,32 @@ def _cheb_fit(f, a: float, b: float, deg: int) -> np.ndarray:
 
 @functools.lru_cache(maxsize=1)
 def _tables():
-    small_alpha = _cheb_fit(_alpha, 0.0, _X_SMALL, _DEG_SMALL)
-    small_beta = _cheb_fit(lambda x: _q_reference(x) - _alpha(x) * np.log(x), 0.0, _X_SMALL,
-                           _DEG_SMALL)
+    """Real Chebyshev coefficients: small region rows (Re alpha, Re beta, Im beta) on [0, 1]
+    (Im alpha = 1 exactly), and per-panel rows (Re Q, Im Q) on octaves [2^j, 2^(j+1)]."""
+    hi = 2 * _DEG_SMALL      # fit at higher degree, keep the leading coefficients
+    alpha = _cheb_fit(_alpha, 0.0, _X_SMALL, hi)[:_DEG_SMALL + 1]
+    beta = _cheb_fit(lambda x: _q_reference(x) - _alpha(x) * np.log(x), 0.0, _X_SMALL,
+                     hi)[:_DEG_SMALL + 1]
+    small = np.stack([alpha.real, beta.real, beta.imag])                  # (3, deg+1)
     edges = _X_SMALL * 2.0 ** np.arange(0, int(round(math.log2(_X_LARGE / _X_SMALL))) + 1)
-    panels = np.array([_cheb_fit(_q_reference, a, b, _DEG_PANEL)
+    panels = np.array([_cheb_fit(_q_reference, a, b, _DEG_PANEL + 8)[:_DEG_PANEL + 1]
                        for a, b in zip(edges[:-1], edges[1:])])
-    return small_alpha, small_beta, edges, panels
+    panels = np.stack([panels.real, panels.imag], axis=1)                  # (np, 2, deg+1)
+    return small, edges, panels
 
 
 # asymptotic Im P(x) ~ -sum_n C(2n,n) (2n-2)! / (4^n x^{2n}); e^{-x} terms < 1e-400 here
 _ASYM = np.array([math.comb(2 * n, n) * math.factorial(2 * n - 2) / 4.0 ** n for n in range(1, 7)])
 
 
-def _clenshaw_rows(t: np.ndarray, coef: np.ndarray) -> np.ndarray:
-    """Evaluate Chebyshev series with per-point coefficient rows coef[i, :] at t[i]."""
-    b1 = np.zeros(t.shape, dtype=complex)
-    b2 = np.zeros(t.shape, dtype=complex)
-    for j in range(coef.shape[1] - 1, 0, -1):
-        b1, b2 = 2.0 * t * b1 - b2 + coef[:, j], b1
-    return t * b1 - b2 + coef[:, 0]
+def _clenshaw(t: np.ndarray, coef: np.ndarray) -> np.ndarray:
+    """Chebyshev series with coefficient rows coef[..., j] (broadcast against t), real."""
+    b1 = np.zeros(np.broadcast_shapes(t.shape, coef.shape[:-1]))
+    b2 = np.zeros_like(b1)
+    t2 = 2.0 * t
+    for j in range(coef.shape[-1] - 1, 0, -1):
+        b1, b2 = t2 * b1 - b2 + coef[..., j], b1
+    return t * b1 - b2 + coef[..., 0]
 
 
 def q_function(x) -> np.ndarray:
@@ -120,15 +126,17 @@ def q_function(x) -> np.ndarray:
     x = np.asarray(x, dtype=float)
     shape = x.shape
     x = x.ravel()
-    if np.any(~(x > 0)):
+    if not np.all(x > 0):
         raise ValueError("q_function needs x > 0")
-    small_alpha, small_beta, edges, panels = _tables()
+    small, edges, panels = _tables()
     out = np.empty(x.shape, dtype=complex)
     s = x < _X_SMALL
     if s.any():
         xs = x[s]
-        t = 2.0 * xs / _X_SMALL - 1.0
-        out[s] = _cheb.chebval(t, small_alpha) * np.log(xs) + _cheb.chebval(t, small_beta)
+        lx = np.log(xs)
+        ra, rb, ib = _clenshaw((2.0 * xs / _X_SMALL - 1.0)[None, :], small[:, None, :])
+        out.real[s] = ra * lx + rb
+        out.imag[s] = lx + ib
     big = x >= _X_LARGE
     if big.any():
         xb = x[big]
@@ -142,8 +150,9 @@ def q_function(x) -> np.ndarray:
         xm = x[mid]
         idx = np.clip(np.searchsorted(edges, xm, side="right") - 1, 0, len(panels) - 1)
         a, b = edges[idx], edges[idx + 1]
-        t = (2.0 * xm - a - b) / (b - a)
-        out[mid] = _clenshaw_rows(t, panels[idx])
+        v = _clenshaw(((2.0 * xm - a - b) / (b - a))[:, None], panels[idx])
+        out.real[mid] = v[:, 0]
+        out.imag[mid] = v[:, 1]
     return out.reshape(shape)
 
 

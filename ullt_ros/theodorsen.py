@@ -36,6 +36,11 @@ _K_TINY = 1e-12
 
 def _hankels(k: np.ndarray):
     kk = np.maximum(k, _K_TINY)
+    if kk.size > 1:
+        lo, hi = kk.min(), kk.max()
+        if lo == hi:                 # one chord (rectangular wing): evaluate once
+            h0, h1 = special.hankel2(0, lo), special.hankel2(1, lo)
+            return np.full(kk.shape, h0), np.full(kk.shape, h1)
     return special.hankel2(0, kk), special.hankel2(1, kk)
 
 
@@ -84,8 +89,8 @@ def section_response(k, h_star=0.0, alpha=0.0, xm: float = 0.5, *,
     where it is minus the quasi-steady angle of attack). Arrays broadcast.
     """
     k = np.asarray(k, dtype=float)
-    if np.any(k < 0):
-        raise ValueError("reduced frequency must be >= 0")
+    if not np.all(k >= 0):
+        raise ValueError("reduced frequency must be finite and >= 0")
     ik = 1j * k
     v = 2 * ik * np.asarray(h_star, dtype=complex) if heave_velocity is None \
         else np.asarray(heave_velocity, dtype=complex)

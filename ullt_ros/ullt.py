@@ -33,8 +33,9 @@ from .theodorsen import circulation_g_over_2ik, section_response
 
 __all__ = ["ULLTSolver", "Solution", "default_stations", "DEFAULT_TERMS"]
 
-#: Fourier terms per parity by default (converged to ~1e-5 in C_L at the paper's cases and to
-#: ~1e-3 in mid-span LESP up to k = 4; see the convergence test and bench/).
+#: Fourier terms per parity by default: C_L converged to ~1e-6 (rectangular, elliptic) and ~1e-4
+#: (tapered: the root kink of c(y) slows convergence), mid-span LESP to ~1e-4 up to k = 4
+#: (rectangular); see test_ullt.py and bench/bench_core.py.
 DEFAULT_TERMS = 24
 _C_FLOOR = 1e-9          # chord floor (in cbar) for Theodorsen evaluation at zero-chord tips
 
@@ -151,8 +152,10 @@ class ULLTSolver:
             zt = zeta[tip]
             sign = np.where(zt < 1.0, 1.0, -1.0)         # cos(zeta) at the tip
             ratio = m_all * sign[:, None] ** (m_all - 1)  # sin(m z)/sin z at z = 0 or pi
-            eps = 1e-7
-            q = self._chord_zeta(np.where(zt < 1.0, eps, np.pi - eps)) / math.sin(eps)
+            # c/sin(zeta) -> finite limit; Richardson from zeta = eps, 2 eps (error O(eps^4))
+            eps = 1e-3
+            side = lambda e: self._chord_zeta(np.where(zt < 1.0, e, np.pi - e)) / math.sin(e)
+            q = (4.0 * side(eps) - side(2 * eps)) / 3.0
             out[tip] = 4 * self.s * (ratio @ coeff) / q[:, None]
         return out
 
@@ -185,8 +188,8 @@ class ULLTSolver:
         if not (0.0 <= xm <= 1.0):
             raise ValueError("xm must be in [0, 1]")
         st = default_stations(32) if stations is None else np.asarray(stations, dtype=float)
-        if st.ndim != 1 or np.any(np.abs(st) > 1):
-            raise ValueError("stations must be y/s values in [-1, 1]")
+        if st.ndim != 1 or not np.all(np.abs(st) <= 1):
+            raise ValueError("stations must be finite y/s values in [-1, 1]")
         motions = list(motions)
         wing, s = self.wing, self.s
         zi = self._zeta

@@ -1,0 +1,126 @@
+"""Offline load estimation from a kinematics CSV: ``python -m ullt_ros.estimate``
+(console script ``ullt_estimate``). No ROS needed.
+
+Input CSV (header row): ``t`` [s], ``heave`` [m], ``pitch`` [rad], ``flap`` [rad], optional
+``U`` [m/s] and optional ``heave_rate``, ``pitch_rate``, ``flap_rate``, ``heave_accel``,
+``pitch_accel``, ``flap_accel``. A missing motion column means zero. Output: one row per input
+sample, ``t, CL, CM, lift, moment, lev_warning``, then ``cl_i, cm_i, lesp_i`` per station i,
+then ``status`` (0 = valid; bits of ``estimator.Status``), under a ``#`` comment header.
+Malformed or rejected rows are reported on stderr with their line number and skipped.
+"""
+from __future__ import annotations
+
+import csv
+import math
+import sys
+
+from .conventions import CONVENTIONS, LESP_CRITICAL_PAPER
+from .estimator import EstimatorConfig, LoadEstimator, RejectedSample
+from .solve import _Parser, _positive, add_wing_options, wing_from_args
+
+MOTION_COLUMNS = ("heave", "pitch", "flap")
+RATE_COLUMNS = ("heave_rate", "pitch_rate", "flap_rate")
+ACCEL_COLUMNS = ("heave_accel", "pitch_accel", "flap_accel")
+
+
+def build_parser():
+    p = _Parser(prog="ullt_estimate", description=(
+        "Unsteady lifting-line loads and LEV warnings for every sample of a kinematics CSV."))
+    p.add_argument("csv", help="input CSV with a header row (t, heave, pitch, flap[, U, rates])")
+    add_wing_options(p)
+    p.set_defaults(stations=16)
+    p.add_argument("--chord", type=_positive("--chord"), default=0.1,
+                   help="mean chord cbar [m] (default 0.1)")
+    p.add_argument("--density", type=_positive("--density"), default=1000.0,
+                   help="fluid density [kg/m^3] (default 1000, water)")
+    p.add_argument("--speed", type=_positive("--speed"), default=0.1,
+                   help="freestream speed [m/s] when the CSV has no U column (default 0.1)")
+    p.add_argument("--mode", choices=("harmonic", "state_space"), default="harmonic")
+    p.add_argument("--lesp-critical", type=_positive("--lesp-critical"),
+                   default=LESP_CRITICAL_PAPER, help=f"default {LESP_CRITICAL_PAPER}")
+    p.add_argument("-o", "--output", default="-", help="output CSV (default stdout)")
+    return p
+
+
+def _float(row, name, line):
+    text = row.get(name)
+    if text is None or text.strip() == "":
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise ValueError(f"line {line}: column {name!r} is not a number: {text!r}")
+
+
+def run(args, out, err) -> tuple[int, int]:
+    """Estimate every row; returns (rows written, rows skipped)."""
+    wing = wing_from_args(args, mean_chord=args.chord)
+    cfg = EstimatorConfig(wing, density=args.density, speed=args.speed, pivot=args.pivot,
+                          xm=args.xm, lesp_critical=args.lesp_critical,
+                          n_stations=args.stations, mode=args.mode, n_terms=args.terms)
+    est = LoadEstimator(cfg)
+    st = est.table.stations
+    with open(args.csv, newline="") as f:
+        reader = csv.DictReader(f)
+        if reader.fieldnames is None or "t" not in reader.fieldnames:
+            raise SystemExit(f"ullt_estimate: error: {args.csv}: no header row with a 't' column")
+        cols = set(reader.fieldnames)
+        out.write(f"# ullt_estimate: {wing.planform} AR {wing.aspect_ratio:g}, cbar {args.chord:g} m, "
+                  f"span {wing.span:g} m, rho {args.density:g} kg/m^3, mode {args.mode}, "
+                  f"LESP_crit {args.lesp_critical:g}, x_p {args.pivot:g}, x_m {args.xm:g}, "
+                  f"U {'from CSV' if 'U' in cols else f'{args.speed:g} m/s'}\n")
+        out.write("# stations y/s: " + " ".join(f"{y:.6f}" for y in st) + "\n")
+        out.write(f"# conventions: {CONVENTIONS}\n")
+        out.write("# lift [N], moment [N m] about x_m; status 0 = valid, else estimator.Status bits\n")
+        header = ["t", "CL", "CM", "lift", "moment", "lev_warning"]
+        for i in range(st.size):
+            header += [f"cl_{i}", f"cm_{i}", f"lesp_{i}"]
+        w = csv.writer(out, lineterminator="\n")
+        w.writerow(header + ["status"])
+        written = skipped = 0
+        for line, row in enumerate(reader, start=2):
+            try:
+                if None in row or any(v is None for v in row.values()):
+                    raise ValueError(f"line {line}: wrong number of fields")
+                t = _float(row, "t", line)
+                if t is None:
+                    raise ValueError(f"line {line}: no time")
+                kin = [(_float(row, c, line) or 0.0) if c in cols else 0.0 for c in MOTION_COLUMNS]
+                U = _float(row, "U", line) if "U" in cols else None
+                rates = [_float(row, c, line) if c in cols else None for c in RATE_COLUMNS]
+                accels = [_float(row, c, line) if c in cols else None for c in ACCEL_COLUMNS]
+                rates = None if all(v is None for v in rates) else \
+                    [math.nan if v is None else v for v in rates]
+                accels = None if all(v is None for v in accels) else \
+                    [math.nan if v is None else v for v in accels]
+                e = est.update(t, *kin, speed=U, rates=rates, accels=accels)
+            except (ValueError, RejectedSample) as exc:
+                skipped += 1
+                err.write(f"ullt_estimate: skipped {args.csv}:{line}: {exc}\n")
+                continue
+            rec = [repr(e.t), f"{e.CL:.9g}", f"{e.CM:.9g}", f"{e.lift:.9g}", f"{e.moment:.9g}",
+                   int(e.lev_warning)]
+            for a, b, c in zip(e.cl, e.cm, e.lesp):
+                rec += [f"{a:.9g}", f"{b:.9g}", f"{c:.9g}"]
+            w.writerow(rec + [int(e.status)])
+            written += 1
+    return written, skipped
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    out = sys.stdout if args.output == "-" else open(args.output, "w", newline="")
+    try:
+        written, skipped = run(args, out, sys.stderr)
+    except FileNotFoundError as exc:
+        print(f"ullt_estimate: error: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        if out is not sys.stdout:
+            out.close()
+    print(f"ullt_estimate: {written} rows written, {skipped} skipped", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
