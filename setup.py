@@ -22,7 +22,10 @@ setup(
     entry_points={
         'console_scripts': [
             'ullt_solve = ullt_ros.solve:main',
+            'ullt_estimate = ullt_ros.estimate:main',
             'ullt_demo = ullt_ros.demo:main',
+            'loads_node = ullt_ros.loads_node:main',
+            'kinematics_sim = ullt_ros.kinematics_sim:main',
         ],
     },
 )

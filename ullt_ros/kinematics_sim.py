@@ -1,0 +1,176 @@
+"""``kinematics_sim``: publishes prescribed wing kinematics (ullt_msgs/WingKinematics and
+optionally sensor_msgs/JointState) at up to 5 kHz, stamped on its own timeline
+t = t0 + n / rate (t0 = the node clock at start; /clock with use_sim_time).
+
+Motions (parameter ``motion``): heave | pitch | flap (sinusoids), flapping (multi-harmonic:
+flap + pitch with a phase lead, plus ``harmonic_amplitudes`` of the flap), sweep (the
+sinusoid of ``sweep_motion`` with the frequency swept to ``sweep_to_frequency``).
+Frequency from ``frequency`` [Hz], or from ``reduced_frequency`` k with ``chord`` and
+``speed`` when frequency is 0. Samples are sent in small bursts from a timer so the average
+rate is exact; ``duration`` > 0 stops after that many seconds of samples and exits.
+"""
+from __future__ import annotations
+
+import math
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos_overriding_options import QoSOverridingOptions
+from rclpy.time import Time
+from sensor_msgs.msg import JointState
+from ullt_msgs.msg import WingKinematics
+
+from .kinematics import Harmonic, Kinematics, reduced_to_hz
+
+MOTIONS = ("heave", "pitch", "flap", "flapping", "sweep")
+
+
+def kinematics_from(values: dict) -> Kinematics:
+    """The motion described by the simulator's parameters."""
+    f = values["frequency"] or reduced_to_hz(values["reduced_frequency"], values["speed"],
+                                             values["chord"])
+    ha, pa, fa = values["heave_amplitude"], values["pitch_amplitude"], values["flap_amplitude"]
+    motion = values["motion"]
+    if motion == "sweep":
+        base = kinematics_from(dict(values, motion=values["sweep_motion"]))
+        return Kinematics(base.frequency, base.harmonics, values["sweep_to_frequency"],
+                          values["sweep_time"])
+    if motion == "heave":
+        return Kinematics.sinusoid(f, heave=ha)
+    if motion == "pitch":
+        return Kinematics.sinusoid(f, pitch=pa)
+    if motion == "flap":
+        return Kinematics.sinusoid(f, flap=fa)
+    harmonics = [Harmonic(1, heave=ha, pitch=pa, flap=fa, pitch_phase=values["pitch_phase"])]
+    for n, a in enumerate(values["harmonic_amplitudes"], start=2):
+        if a:
+            harmonics.append(Harmonic(n, flap=a * fa))
+    return Kinematics(f, tuple(harmonics))
+
+
+class KinematicsSim(Node):
+    def __init__(self, **kwargs):
+        super().__init__("kinematics_sim", **kwargs)
+        fr = lambda lo, hi: [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+        spec = {
+            "motion": ("heave", ParameterDescriptor(
+                description="heave | pitch | flap | flapping | sweep")),
+            "sweep_motion": ("heave", ParameterDescriptor(description="the sinusoid swept")),
+            "rate": (1000.0, ParameterDescriptor(description="samples per second",
+                                                 floating_point_range=fr(1.0, 5000.0))),
+            "duration": (0.0, ParameterDescriptor(description="seconds of samples, 0 = forever",
+                                                  floating_point_range=fr(0.0, 1e7))),
+            "frequency": (0.0, ParameterDescriptor(description="fundamental [Hz]; 0: from "
+                                                   "reduced_frequency", floating_point_range=fr(0.0, 1e3))),
+            "reduced_frequency": (0.4, ParameterDescriptor(description="k = omega c/(2U)",
+                                                           floating_point_range=fr(0.0, 50.0))),
+            "chord": (0.1, ParameterDescriptor(description="mean chord [m] for k",
+                                               floating_point_range=fr(1e-5, 1e2))),
+            "speed": (0.1, ParameterDescriptor(description="freestream U [m/s] sent and used "
+                                               "for k", floating_point_range=fr(1e-4, 1e3))),
+            "heave_amplitude": (0.05, ParameterDescriptor(description="[m]")),
+            "pitch_amplitude": (0.0, ParameterDescriptor(description="[rad]")),
+            "flap_amplitude": (0.0, ParameterDescriptor(description="[rad]")),
+            "pitch_phase": (math.pi / 2, ParameterDescriptor(description="pitch phase lead "
+                                                              "[rad] (flapping)")),
+            "harmonic_amplitudes": ([0.0], ParameterDescriptor(
+                description="flapping: flap harmonics 2, 3, ... as fractions of flap_amplitude")),
+            "sweep_to_frequency": (0.0, ParameterDescriptor(description="[Hz]")),
+            "sweep_time": (10.0, ParameterDescriptor(description="[s]")),
+            "pitch_pivot": (float("nan"), ParameterDescriptor(description="sent in each "
+                                                              "sample; NaN = node default")),
+            "include_rates": (True, ParameterDescriptor(description="send rates and "
+                                                        "accelerations (else NaN)")),
+            "publish_joint_states": (False, ParameterDescriptor(description="also JointState")),
+            "joint_names": (["heave", "pitch", "flap"], ParameterDescriptor(
+                description="JointState names of heave, pitch, flap")),
+            "frame_id": ("wing", ParameterDescriptor(description="header frame")),
+            "topic": ("/loads_node/kinematics", ParameterDescriptor(
+                description="WingKinematics topic (default: loads_node's input)", read_only=True)),
+            "burst_period": (0.002, ParameterDescriptor(description="timer period [s]",
+                                                        floating_point_range=fr(1e-4, 1.0))),
+        }
+        for name, (default, desc) in spec.items():
+            self.declare_parameter(name, default, desc)
+        v = {name: self.get_parameter(name).value for name in spec}
+        if v["motion"] not in MOTIONS:
+            raise ValueError(f"motion must be one of {', '.join(MOTIONS)}")
+        self.values = v
+        self.kin = kinematics_from(v)
+        qos = QoSOverridingOptions.with_default_policies()
+        self.pub = self.create_publisher(WingKinematics, v["topic"], qos_profile_sensor_data,
+                                         qos_overriding_options=qos)
+        self.js_pub = None
+        if v["publish_joint_states"]:
+            self.js_pub = self.create_publisher(JointState, "joint_states", qos_profile_sensor_data,
+                                                qos_overriding_options=QoSOverridingOptions
+                                                .with_default_policies())
+        self.n = 0
+        self.t0 = None          # node-clock seconds at start
+        self.wall0 = None
+        self.done = False
+        self.create_timer(v["burst_period"], self._tick)
+        self.get_logger().info(
+            f"{v['motion']} at {self.kin.frequency:.4g} Hz, {v['rate']:g} samples/s")
+
+    def _tick(self):
+        now = self.get_clock().now().nanoseconds * 1e-9
+        if self.t0 is None:
+            self.t0 = now
+        rate, dur = self.values["rate"], self.values["duration"]
+        due = int((now - self.t0) * rate) + 1
+        if dur > 0:
+            due = min(due, int(round(dur * rate)))
+        while self.n < due:
+            self._send(self.n / rate)
+            self.n += 1
+        if dur > 0 and self.n >= int(round(dur * rate)):
+            self.done = True
+
+    def _send(self, t):
+        q, qd, qdd = self.kin.sample(t)
+        stamp = Time(nanoseconds=int(round((self.t0 + t) * 1e9))).to_msg()
+        v = self.values
+        m = WingKinematics()
+        m.header.stamp = stamp
+        m.header.frame_id = v["frame_id"]
+        m.freestream_speed = float(v["speed"])
+        m.heave, m.pitch, m.flap = q
+        nan = float("nan")
+        if v["include_rates"]:
+            m.heave_rate, m.pitch_rate, m.flap_rate = qd
+            m.heave_accel, m.pitch_accel, m.flap_accel = qdd
+        else:
+            m.heave_rate = m.pitch_rate = m.flap_rate = nan
+            m.heave_accel = m.pitch_accel = m.flap_accel = nan
+        m.pitch_pivot = float(v["pitch_pivot"])
+        self.pub.publish(m)
+        if self.js_pub is not None:
+            js = JointState()
+            js.header = m.header
+            js.name = list(v["joint_names"])
+            js.position = list(q)
+            js.velocity = list(qd) if v["include_rates"] else []
+            self.js_pub.publish(js)
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = KinematicsSim()
+        while rclpy.ok() and not node.done:
+            rclpy.spin_once(node, timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
