@@ -78,7 +78,8 @@ def run(args, out, err) -> tuple[int, int]:
         w = csv.writer(out, lineterminator="\n")
         w.writerow(header + ["status"])
         written = skipped = 0
-        for line, row in enumerate(reader, start=2):
+        for row in reader:
+            line = reader.line_num
             try:
                 if None in row or any(v is None for v in row.values()):
                     raise ValueError(f"line {line}: wrong number of fields")
@@ -109,7 +110,11 @@ def run(args, out, err) -> tuple[int, int]:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    out = sys.stdout if args.output == "-" else open(args.output, "w", newline="")
+    try:
+        out = sys.stdout if args.output == "-" else open(args.output, "w", newline="")
+    except OSError as exc:
+        print(f"ullt_estimate: error: cannot write {args.output}: {exc}", file=sys.stderr)
+        return 2
     try:
         written, skipped = run(args, out, sys.stderr)
     except FileNotFoundError as exc:

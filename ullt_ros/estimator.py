@@ -24,9 +24,10 @@ call returns a ``LoadEstimate`` for that instant. Two modes share one API:
         H(p) = H(0) + E1 p + E2 p^2 + sum_l C_l p / (p + beta_l),   C_l = -G_l / beta_l,
 
     so the steady value H(0) is exact and no large lag terms cancel at low frequency. Lag
-    states x_l' = -beta_l x_l + u' are advanced exactly over each sample's own ds for a rate
-    linear over the step; the rates and accelerations are given, or estimated from the last
-    four samples by the derivatives of their cubic interpolant.
+    states x_l' = -beta_l x_l + u' are advanced exactly over each sample's own ds for the cubic
+    Hermite interpolant of displacements and rates (so they always see the true displacement
+    change); the rates and accelerations are given, or estimated from the last four samples by
+    the derivatives of their cubic interpolant. The E1 u' and E2 u'' terms use them directly.
 
 Inputs are the modes of ``transfer.MODES``: heave h [m] (per h0* = h/cbar inside), pitch
 alpha [rad] about ``pivot``, flap beta [rad]. All loads follow ``conventions``.
@@ -252,6 +253,7 @@ class LoadEstimator:
         self._since_fit = 0
         self._refit_every = 8
         self._locked = False
+        self._relock = False
         self._status_h = int(Status.WARMING_UP)
         self._lesp_amp = None
         self._harm = None
@@ -259,7 +261,7 @@ class LoadEstimator:
         # state space
         self._x = None
         self._hist = []             # last four (t, q) for derivative estimates
-        self._ds_cache = (math.nan, None)
+        self._step_cache = {}
 
     @property
     def n_outputs(self) -> int:
@@ -284,23 +286,42 @@ class LoadEstimator:
                                  f"stamp t={t:.9f} is older than the last ({self._last_t:.9f})")
 
     def update(self, t: float, heave: float = 0.0, pitch: float = 0.0, flap: float = 0.0,
-               speed: float | None = None, rates=None, accels=None) -> LoadEstimate:
+               speed: float | None = None, rates=None, accels=None,
+               pivot: float | None = None) -> LoadEstimate:
         """Take one sample (SI units, radians) and return the loads at time ``t``.
 
         ``speed``: U [m/s] (None or NaN: the configured default). ``rates`` / ``accels``:
         optional (heave, pitch, flap) derivatives [m/s, rad/s; m/s^2, rad/s^2]; None or NaN
-        entries are estimated. Raises ``RejectedSample`` (the state is unchanged) for a sample
-        that cannot be used.
+        entries are estimated. ``pivot``: the sample's pitch axis (chord fraction; None or NaN:
+        the configured one); ``heave`` is the displacement of that axis. Raises
+        ``RejectedSample`` (the state is unchanged) for a sample that cannot be used.
         """
         U = self.config.speed if speed is None or speed != speed else float(speed)
         t = float(t)
-        q = (float(heave) / self.cbar, float(pitch), float(flap))
+        heave = float(heave)
+        if pivot is not None and pivot == pivot and pivot != self.config.pivot:
+            heave, rates, accels = self._repivot(float(pivot), heave, pitch, rates, accels)
+        q = (heave / self.cbar, float(pitch), float(flap))
         self._check(t, q, U)
         self._last_t = t
         self._count += 1
         if self.model is None:
             return self._update_harmonic(t, q, U)
         return self._update_state_space(t, q, U, rates, accels)
+
+    def _repivot(self, pivot, heave, pitch, rates, accels):
+        """Pitch about another axis x_p' = pitch about the model's x_p plus a heave of the
+        model's axis: h = h' + alpha c (x_p' - x_p). Exact for a uniform chord only."""
+        if not (0.0 <= pivot <= 1.0) or self.wing.planform != "rectangular":
+            raise RejectedSample("pivot", f"sample pitch axis {pivot:g} differs from the "
+                                 f"model's {self.config.pivot:g} (set the pitch pivot)")
+        arm = self.cbar * (pivot - self.config.pivot)
+        heave = heave + float(pitch) * arm
+        if rates is not None:
+            rates = (rates[0] + rates[1] * arm, rates[1], rates[2])
+        if accels is not None:
+            accels = (accels[0] + accels[1] * arm, accels[1], accels[2])
+        return heave, rates, accels
 
     # -- helpers ---------------------------------------------------------------------------
     def _estimate(self, t, U, out, status, k, lesp_amp=None, harm=None) -> LoadEstimate:
@@ -370,7 +391,7 @@ class LoadEstimator:
             return
         tc = _upward_crossings(t, x, 0.1 * amp)
         if tc.size < 2:
-            self._status_h = int(Status.UNLOCKED if self._locked else Status.WARMING_UP)
+            self._status_h = int(Status.UNLOCKED if self._relock else Status.WARMING_UP)
             return
         periods = np.diff(tc)
         if periods.size >= 2:                        # a period change: keep the new cycles
@@ -379,13 +400,14 @@ class LoadEstimator:
                 self._trim(t >= tc[-2] - 1e-12)
                 self._status_h = int(Status.UNLOCKED)
                 self._locked = False
+                self._relock = True                  # UNLOCKED (not warming up) until re-locked
                 return
         T = float(np.mean(periods))
         omega = 2 * math.pi / T
         need = cfg.window_cycles * T
         self._omega = omega
         if t[-1] - t[0] < need * 0.999:
-            self._status_h = int(Status.UNLOCKED if self._locked else Status.WARMING_UP)
+            self._status_h = int(Status.UNLOCKED if self._relock else Status.WARMING_UP)
             self._refit_every = max(1, min(64, int(n / max(t[-1] - t[0], 1e-12) * T / 8)))
             return
         start = int(np.searchsorted(t, t[-1] - need))
@@ -414,6 +436,7 @@ class LoadEstimator:
         if rel_res > 0.05:
             self._status_h = int(Status.UNLOCKED)
             self._locked = False
+            self._relock = True
             return
         over = ks > self.table.k_max                # harmonics above the table: must be ~empty
         if over.any():
@@ -430,6 +453,7 @@ class LoadEstimator:
         self._harm = Q.T.copy()
         self._omega_fit = omega
         self._locked = True
+        self._relock = False
         self._status_h = 0
 
     _omega_fit = math.nan
@@ -469,36 +493,87 @@ class LoadEstimator:
             self._x = np.zeros(self._beta3.size)
             out = self._Mq @ np.array(v)
         else:
-            t0, r0 = self._prev
+            t0, q0, r0 = self._prev
             ds = (t - t0) / ts
-            if not abs(ds - self._ds_cache[0]) <= 1e-7 * ds:      # new step length
-                self._ds_cache = (ds, self._step_matrix(ds))
-            # one product gives the outputs and the new lag states: [out; x1] = G [x0, v, r0]
-            res = self._ds_cache[1] @ np.concatenate((self._x, v, r0))
+            G = self._step_cache.get(round(math.log(ds) * _DS_QUANTUM))
+            if G is None:
+                G = self._cached_step(ds)
+            # one product gives the outputs and the new lag states:
+            # [out; x1] = G [x0, u, u', u'', u'_0, u_0]
+            res = G @ np.concatenate((self._x, v, r0, q0))
             out = res[:self._n_out]
             self._x = res[self._n_out:]
-        self._prev = (t, r)
+        self._prev = (t, q, r)
         return self._estimate(t, U, out, status, math.nan)
 
-    def _step_matrix(self, ds):
-        """G with [outputs; x1] = G [x0, u, u', u'', u'_0] for one exact step of length ds.
+    def _cached_step(self, ds):
+        """Step matrix for ds, cached on a logarithmic grid of ds (relative spacing 5e-4,
+        so jittered stamps reuse matrices; the step is exact for the grid value)."""
+        key = round(math.log(ds) * _DS_QUANTUM)
+        cache = self._step_cache
+        if len(cache) >= 512:
+            cache.pop(next(iter(cache)))
+        G = cache[key] = self._step_matrix(math.exp(key / _DS_QUANTUM))
+        return G
 
-        x' = -beta x + u'(s) with u' linear over the step (first-order hold):
-        x1 = phi x0 + (a - c1) u'_0 + c1 u'_1, a = (1 - phi)/beta, c1 = (ds - a)/(beta ds)."""
+    def _step_matrix(self, ds):
+        """G with [outputs; x1] = G [x0, u, u', u'', u'_0, u_0] for one exact step of ds.
+
+        x' = -beta x + u'(s), with u(s) the cubic Hermite interpolant of the displacements and
+        rates at both ends (so the states see exactly the displacement change u_1 - u_0):
+        x1 = phi x0 + ds [ (du/ds)(6 J1 - 6 J2) + u'_0 (3 J2 - 4 J1 + J0) + u'_1 (3 J2 - 2 J1) ]
+        with J_n = int_0^1 e^{-b (1 - s)} s^n ds, b = beta ds."""
         beta = self._beta3
         nx, L = beta.size, beta.size // 3
-        bd = beta * ds
-        phi = np.exp(-bd)
-        a = -np.expm1(-bd) / beta
-        c1 = (ds - a) / bd
+        b = beta * ds
+        phi = np.exp(-b)
+        J0, J1, J2 = _hermite_moments(b)
+        c_du = 6.0 * (J1 - J2)                       # per (u_1 - u_0)
+        c_r0 = ds * (3.0 * J2 - 4.0 * J1 + J0)
+        c_r1 = ds * (3.0 * J2 - 2.0 * J1)
         mode = np.repeat(np.arange(3), L)
-        S = np.zeros((nx, nx + 12))                  # x1 = S [x0, u, u', u'', u'_0]
-        S[np.arange(nx), np.arange(nx)] = phi
-        S[np.arange(nx), nx + 3 + mode] = c1
-        S[np.arange(nx), nx + 9 + mode] = a - c1
+        rows = np.arange(nx)
+        S = np.zeros((nx, nx + 15))                  # x1 = S [x0, u, u', u'', u'_0, u_0]
+        S[rows, rows] = phi
+        S[rows, nx + mode] = c_du
+        S[rows, nx + 12 + mode] = -c_du
+        S[rows, nx + 3 + mode] = c_r1
+        S[rows, nx + 9 + mode] = c_r0
         O = self._Mx @ S                             # outputs from the new states
         O[:, nx:nx + 9] += self._Mq
         return np.ascontiguousarray(np.concatenate([O, S], axis=0))
+
+
+_DS_QUANTUM = 2000.0
+
+
+def _hermite_moments(b):
+    """J_n(b) = int_0^1 exp(-b (1 - s)) s^n ds, n = 0, 1, 2 (series for small b)."""
+    b = np.asarray(b, dtype=float)
+    J0 = np.empty_like(b)
+    J1 = np.empty_like(b)
+    J2 = np.empty_like(b)
+    small = b < 0.5
+    if small.any():
+        x = b[small]
+        # J_n = sum_k (-x)^k n! / (n + k + 1)!
+        s0 = np.zeros_like(x)
+        s1 = np.zeros_like(x)
+        s2 = np.zeros_like(x)
+        term = np.ones_like(x)                       # (-x)^k
+        for k in range(24):
+            s0 += term / math.factorial(k + 1)
+            s1 += term / math.factorial(k + 2)
+            s2 += 2.0 * term / math.factorial(k + 3)
+            term = term * -x
+        J0[small], J1[small], J2[small] = s0, s1, s2
+    big = ~small
+    if big.any():
+        x = b[big]
+        j0 = -np.expm1(-x) / x
+        j1 = (1.0 - j0) / x
+        J0[big], J1[big], J2[big] = j0, j1, (1.0 - 2.0 * j1) / x
+    return J0, J1, J2
 
 
 def _freq(k, U, cbar):

@@ -5,7 +5,10 @@ standard ``qos_overrides.<topic>.subscription.*`` parameters) and optionally a
 sensor_msgs/JointState topic; publishes ``~/loads`` (ullt_msgs/WingLoads), ``~/wrench``
 (geometry_msgs/WrenchStamped in the wing frame, x forward, y left, z up: force.z = lift,
 torque.y = -(nose-up pitching moment)), ``~/lev_warning`` (std_msgs/Bool, on change and
-periodically) and ``/diagnostics``. All timing comes from message stamps.
+periodically) and ``/diagnostics``. All timing comes from message stamps. With ``record``
+it writes a rosbag2 MCAP bag of the kinematics received and everything it publishes; with
+``rerun_mode`` it streams (decimated) spanwise plots to Rerun. Files are finalized on
+Ctrl-C / SIGTERM.
 
 A thin adapter over ``ullt_ros.estimator``; parameters are defined in ``ullt_ros.params``.
 """
@@ -13,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 import threading
 import time
 from collections import Counter, deque
@@ -25,20 +29,19 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 SetParametersResult)
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data
 from rclpy.qos_overriding_options import QoSOverridingOptions
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 from ullt_msgs.msg import WingKinematics, WingLoads
 
 from . import params as P
 from .estimator import LoadEstimator, RejectedSample, Status
-
-_FLOW = ("density", "default_speed", "min_speed", "lesp_critical")
-
-
-def stamp_to_sec(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
+from .messages import (JOINT_STATE_TYPE, KINEMATICS_TYPE, LOADS_TYPE, fill_invalid_loads,
+                       fill_loads, joint_state_sample, kinematics_sample)
+from .recording import RELIABLE_QOS, SENSOR_QOS, BagWriter
+from .rerun_view import RerunLog
 
 
 def _descriptor(p: P.Param) -> ParameterDescriptor:
@@ -84,24 +87,101 @@ class LoadsNode(Node):
         self.wrench_pub = self.create_publisher(WrenchStamped, "~/wrench", 10)
         self.lev_pub = self.create_publisher(Bool, "~/lev_warning", 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        qos_over = QoSOverridingOptions.with_default_policies()
+        # raw subscriptions: the bytes are recorded as received and deserialized once here
         self.create_subscription(WingKinematics, "~/kinematics", self._on_kinematics,
-                                 qos_profile_sensor_data, qos_overriding_options=qos_over)
+                                 qos_profile_sensor_data, raw=True,
+                                 qos_overriding_options=QoSOverridingOptions
+                                 .with_default_policies())
         js = self._values["joint_states_topic"]
         if js:
             self.create_subscription(JointState, js, self._on_joint_state,
-                                     qos_profile_sensor_data,
+                                     qos_profile_sensor_data, raw=True,
                                      qos_overriding_options=QoSOverridingOptions
                                      .with_default_policies())
         self._lev_timer = self.create_timer(self._values["lev_warning_period"], self._lev_tick)
         self._diag_timer = self.create_timer(self._values["diagnostics_period"], self._diag_tick)
         self._diag_t0 = time.monotonic()
         self._diag_n0 = 0
+        self.recorder = self._open_recorder()
+        self.rerun = self._open_rerun()
         self._build_estimator(blocking=True)
         self.get_logger().info(
             f"ready: {self._values['planform']} wing, span {self._values['span']:g} m, "
             f"chord {self._values['chord']:g} m, {self._values['estimator_mode']} mode, "
             f"{self._values['n_stations']} stations")
+
+    # -- recording and visualisation -------------------------------------------------------
+    def _open_recorder(self) -> BagWriter | None:
+        if not self._values["record"]:
+            return None
+        path = self._values["record_path"] or time.strftime("ullt_bag_%Y%m%d_%H%M%S")
+        rec = BagWriter(path)
+        if not rec.ok:
+            self.get_logger().error(f"{rec.error}; continuing without recording")
+            return rec
+        self._topic = {
+            "kinematics": self.resolve_topic_name("~/kinematics"),
+            "joint_states": self.resolve_topic_name(self._values["joint_states_topic"])
+            if self._values["joint_states_topic"] else "",
+            "loads": self.resolve_topic_name("~/loads"),
+            "wrench": self.resolve_topic_name("~/wrench"),
+            "lev": self.resolve_topic_name("~/lev_warning"),
+            "diagnostics": "/diagnostics",
+        }
+        rec.add_topic(self._topic["kinematics"], KINEMATICS_TYPE, SENSOR_QOS)
+        if self._topic["joint_states"]:
+            rec.add_topic(self._topic["joint_states"], JOINT_STATE_TYPE, SENSOR_QOS)
+        rec.add_topic(self._topic["loads"], LOADS_TYPE, RELIABLE_QOS)
+        rec.add_topic(self._topic["wrench"], "geometry_msgs/msg/WrenchStamped", RELIABLE_QOS)
+        rec.add_topic(self._topic["lev"], "std_msgs/msg/Bool", RELIABLE_QOS)
+        rec.add_topic(self._topic["diagnostics"], "diagnostic_msgs/msg/DiagnosticArray",
+                      RELIABLE_QOS)
+        self.get_logger().info(f"recording to {rec.mcap_path}")
+        return rec
+
+    def _open_rerun(self) -> RerunLog | None:
+        mode = self._values["rerun_mode"]
+        if mode == "off":
+            return None
+        try:
+            return RerunLog(mode, path=self._values["rerun_path"],
+                            address=self._values["rerun_address"],
+                            rate=self._values["rerun_rate"])
+        except Exception as exc:           # a viewer that cannot start must not stop the node
+            self.get_logger().error(f"Rerun {mode} failed: {exc}; continuing without it")
+            return None
+
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    def _record(self, key: str, data: bytes, t_ns: int | None = None) -> None:
+        rec = self.recorder
+        if rec is not None and rec.ok:
+            rec.write(self._topic[key], data, self._now_ns() if t_ns is None else t_ns)
+        elif rec is not None and not self._record_error_logged:
+            self._record_error_logged = True
+            self.get_logger().error(f"{rec.error}; loads are still published")
+
+    _record_error_logged = False
+
+    def _send(self, pub, key: str, msg) -> None:
+        """Publish once-serialized bytes and record the same bytes."""
+        data = serialize_message(msg)
+        pub.publish(data)
+        if self.recorder is not None:
+            self._record(key, data)
+
+    def destroy_node(self):
+        """Finalize the bag and the Rerun stream, then destroy the node."""
+        if self.recorder is not None:
+            self.recorder.close()
+            if self.recorder.ok:
+                # the context may already be shut down (SIGTERM): no rosout then
+                print(f"[loads_node] bag closed: {self.recorder.message_count} messages in "
+                      f"{self.recorder.path}", file=sys.stderr, flush=True)
+        if self.rerun is not None:
+            self.rerun.close()
+        return super().destroy_node()
 
     # -- parameters ---------------------------------------------------------------------
     def _validate_parameters(self, changes) -> SetParametersResult:
@@ -185,57 +265,42 @@ class LoadsNode(Node):
         self.counts[f"rejected_{reason}"] += 1
         self._warn(reason, message)
 
-    def _on_kinematics(self, msg: WingKinematics) -> None:
+    def _on_kinematics(self, data: bytes) -> None:
         t_in = time.perf_counter()
         self.counts["received"] += 1
-        rates = (msg.heave_rate, msg.pitch_rate, msg.flap_rate)
-        accels = (msg.heave_accel, msg.pitch_accel, msg.flap_accel)
-        self._process(msg.header, msg.heave, msg.pitch, msg.flap, msg.freestream_speed,
-                      msg.pitch_pivot, rates, accels, t_in)
+        if self.recorder is not None:
+            self._record("kinematics", data)
+        msg = deserialize_message(data, WingKinematics)
+        self._process(msg.header, kinematics_sample(msg), t_in)
 
-    def _on_joint_state(self, msg: JointState) -> None:
+    def _on_joint_state(self, data: bytes) -> None:
         t_in = time.perf_counter()
         self.counts["received"] += 1
-        n = len(msg.name)
-        if len(msg.position) != n or (len(msg.velocity) not in (0, n)):
-            self._reject("bad_lengths", f"JointState with {n} names, {len(msg.position)} "
-                         f"positions, {len(msg.velocity)} velocities")
+        if self.recorder is not None:
+            self._record("joint_states", data)
+        msg = deserialize_message(data, JointState)
+        v = self._values
+        try:
+            sample = joint_state_sample(msg, (v["heave_joint"], v["pitch_joint"],
+                                              v["flap_joint"]))
+        except RejectedSample as exc:
+            self._reject(exc.reason, str(exc))
             return
-        index = {name: i for i, name in enumerate(msg.name)}
-        pos, vel = [], []
-        for key in ("heave_joint", "pitch_joint", "flap_joint"):
-            i = index.get(self._values[key])
-            pos.append(msg.position[i] if i is not None else 0.0)
-            vel.append(msg.velocity[i] if (i is not None and msg.velocity) else math.nan)
-        if all(index.get(self._values[k]) is None
-               for k in ("heave_joint", "pitch_joint", "flap_joint")):
-            self._reject("no_joints", f"none of the mapped joints in JointState {list(msg.name)}")
-            return
-        self._process(msg.header, pos[0], pos[1], pos[2], math.nan, math.nan, tuple(vel),
-                      None, t_in)
+        self._process(msg.header, sample, t_in)
 
-    def _process(self, header, heave, pitch, flap, speed, pivot, rates, accels, t_in) -> None:
+    def _process(self, header, sample: dict, t_in: float) -> None:
         with self._lock:
             est = self._estimator
-        t = stamp_to_sec(header.stamp)
         if est is None:
             self.counts["unanswered_rebuilding"] += 1
             self._publish_invalid(header, Status.MODEL_REBUILDING)
             return
-        cfg_pivot = est.config.pivot
-        if pivot == pivot and abs(pivot - cfg_pivot) > 1e-9:
-            if est.wing.planform != "rectangular" or not (0.0 <= pivot <= 1.0):
-                self._reject("pivot", f"sample pitch_pivot {pivot:g} differs from the model's "
-                             f"{cfg_pivot:g} (set the pitch_pivot parameter)")
-                return
-            # same motion about the model's pivot: heave of that point (uniform chord)
-            heave = heave + pitch * est.wing.mean_chord * (pivot - cfg_pivot)
         try:
-            e = est.update(t, heave, pitch, flap, speed=speed, rates=rates, accels=accels)
+            e = est.update(**sample)
         except RejectedSample as exc:
             self._reject(exc.reason, str(exc))
             return
-        self._stamps.append(t)
+        self._stamps.append(e.t)
         self._publish(header, e, est)
         self._latency.append(time.perf_counter() - t_in)
 
@@ -247,59 +312,39 @@ class LoadsNode(Node):
         m = WingLoads()
         m.header.stamp = header.stamp
         m.header.frame_id = self._frame(header)
-        nan = math.nan
-        m.lift_coefficient = m.moment_coefficient = m.lift = m.pitching_moment = nan
-        m.reduced_frequency = nan
-        m.freestream_speed = nan
-        m.lesp_critical = float(self._values["lesp_critical"])
-        m.moment_reference = float(self._values["moment_reference"])
-        m.estimator_mode = self._values["estimator_mode"]
-        m.status = int(status)
-        m.valid = False
-        self.loads_pub.publish(m)
+        v = self._values
+        fill_invalid_loads(m, status, v["estimator_mode"], v["lesp_critical"],
+                           v["moment_reference"])
+        self._send(self.loads_pub, "loads", m)
         self.counts["published_invalid"] += 1
 
     def _publish(self, header, e, est) -> None:
-        cfg = est.config
         m = WingLoads()
         m.header.stamp = header.stamp
         m.header.frame_id = frame = self._frame(header)
-        m.lift_coefficient = e.CL
-        m.moment_coefficient = e.CM
-        m.lift = e.lift
-        m.pitching_moment = e.moment
-        m.moment_reference = cfg.xm
-        m.freestream_speed = e.speed
-        m.reduced_frequency = e.k
-        m.span_stations = est.table.stations
-        m.cl = e.cl
-        m.cm = e.cm
-        m.lesp = e.lesp
-        if e.lesp_amplitude is not None:
-            m.lesp_amplitude = e.lesp_amplitude
-        m.lesp_critical = cfg.lesp_critical
-        m.lev_flags = e.lev_flags.tolist()
-        m.lev_warning = e.lev_warning
-        m.estimator_mode = cfg.mode
-        m.status = int(e.status)
-        m.valid = e.valid
-        self.loads_pub.publish(m)
+        fill_loads(m, e, est)
+        self._send(self.loads_pub, "loads", m)
         self.counts["published"] += 1
         self._last_est = e
+        if self.rerun is not None and self.rerun.due(e.t):
+            self.rerun.log(e.t, CL=e.CL, CM=e.CM, lift=e.lift, moment=e.moment, cl=e.cl,
+                           cm=e.cm, lesp=e.lesp, lev_flags=e.lev_flags,
+                           lev_warning=e.lev_warning, lesp_critical=est.config.lesp_critical,
+                           stations=est.table.stations)
         if e.valid:
             w = WrenchStamped()
             w.header.stamp = header.stamp
             w.header.frame_id = frame
             w.wrench.force.z = e.lift
             w.wrench.torque.y = -e.moment
-            self.wrench_pub.publish(w)
+            self._send(self.wrench_pub, "wrench", w)
             if e.lev_warning != self._lev_state:
                 self._lev_state = e.lev_warning
-                self.lev_pub.publish(Bool(data=e.lev_warning))
+                self._send(self.lev_pub, "lev", Bool(data=e.lev_warning))
 
     def _lev_tick(self) -> None:
         if self._lev_state is not None:
-            self.lev_pub.publish(Bool(data=self._lev_state))
+            self._send(self.lev_pub, "lev", Bool(data=self._lev_state))
 
     def _diag_tick(self) -> None:
         now = time.monotonic()
@@ -340,12 +385,18 @@ class LoadsNode(Node):
         }
         if est is not None and est.model is not None:
             kv["state_space_fit_error"] = f"{est.model.fit_error:.3g}"
+        if self.recorder is not None:
+            kv["recording"] = self.recorder.error or str(self.recorder.path)
+            kv["recorded_messages"] = str(self.recorder.message_count)
+            if self.recorder.error:
+                st.level = DiagnosticStatus.ERROR
+                st.message = f"{st.message}; {self.recorder.error}"
         for key in sorted(self.counts):
             kv[key] = str(self.counts[key])
         st.values = [KeyValue(key=k, value=v) for k, v in kv.items()]
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = self.get_clock().now().to_msg()
-        self.diag_pub.publish(arr)
+        self._send(self.diag_pub, "diagnostics", arr)
 
 
 def main(args=None) -> None:

@@ -66,6 +66,20 @@ PARAMS = (
           "change)", 0.01, 3600.0),
     Param("diagnostics_period", 1.0, "period of /diagnostics [s]", 0.05, 3600.0),
     Param("warn_throttle", 2.0, "minimum seconds between repeated input warnings", 0.0, 3600.0),
+    # recording and visualisation (set at start-up)
+    Param("record", False, "record the kinematics received and everything published to a "
+          "rosbag2 MCAP bag folder", read_only=True),
+    Param("record_path", "", "bag folder ('' = ullt_bag_<date>_<time> in the working "
+          "directory); must not exist or be empty", read_only=True),
+    Param("rerun_mode", "off", "Rerun: off | spawn (start a viewer) | connect (rerun_address) "
+          "| save (rerun_path .rrd)", choices=("off", "spawn", "connect", "save"),
+          read_only=True),
+    Param("rerun_address", "", "gRPC address for rerun_mode connect ('' = the default "
+          "local viewer)", read_only=True),
+    Param("rerun_path", "ullt_loads.rrd", "recording file for rerun_mode save",
+          read_only=True),
+    Param("rerun_rate", 10.0, "Rerun logging rate [Hz of sample time]", 0.1, 1000.0,
+          read_only=True),
 )
 
 BY_NAME = {p.name: p for p in PARAMS}

@@ -1,0 +1,206 @@
+"""Shared helpers for the ROS 2 integration tests and the node benchmark.
+
+Nodes run as separate processes (the console scripts in the venv, ``--ros-args ...``); the
+probe node lives in the calling process. Everything that waits has a deadline and every
+process started here is stopped by ``RosProcess.stop`` (and, as a last resort, at exit).
+"""
+from __future__ import annotations
+
+import atexit
+import math
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent          # the venv's bin (console scripts live here)
+PAPER = REPO / "config" / "paper_water_tunnel.yaml"
+
+_LIVE: set = set()
+
+
+def random_domain() -> int:
+    """A ROS_DOMAIN_ID for one run (1..100: valid port range with any participant count)."""
+    return random.SystemRandom().randint(1, 100)
+
+
+def ros_env(domain: int) -> dict:
+    env = dict(os.environ)
+    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               RCUTILS_LOGGING_BUFFERED_STREAM="0", RCUTILS_COLORIZED_OUTPUT="0",
+               PYTHONUNBUFFERED="1")
+    env.pop("ROS_LOCALHOST_ONLY", None)
+    return env
+
+
+def reliable(topic: str, side: str = "subscription", depth: int | None = None) -> list[str]:
+    """``-p`` arguments overriding the QoS of ``topic`` (a resolved name) to reliable."""
+    out = ["-p", f"qos_overrides.{topic}.{side}.reliability:=reliable"]
+    if depth is not None:
+        out += ["-p", f"qos_overrides.{topic}.{side}.depth:={int(depth)}"]
+    return out
+
+
+class RosProcess:
+    """One node process; output (stdout + stderr, i.e. the ROS log) goes to a file."""
+
+    def __init__(self, name: str, script: str, ros_args: list[str], env: dict, log_dir: Path):
+        self.name = name
+        self.log_path = Path(log_dir) / f"{name}.log"
+        self._log = open(self.log_path, "wb")
+        self.argv = [str(BIN / script), "--ros-args", *ros_args]
+        self.proc = subprocess.Popen(self.argv, stdout=self._log, stderr=subprocess.STDOUT,
+                                     stdin=subprocess.DEVNULL, env=env, cwd=REPO,
+                                     start_new_session=True)
+        self.pid = self.proc.pid
+        _LIVE.add(self)
+
+    def log(self) -> str:
+        self._log.flush()
+        return self.log_path.read_text(errors="replace")
+
+    def log_size(self) -> int:
+        return self.log_path.stat().st_size
+
+    def log_since(self, offset: int) -> str:
+        with open(self.log_path, "rb") as f:
+            f.seek(offset)
+            return f.read().decode(errors="replace")
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def wait_log(self, text: str, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if text in self.log():
+                return True
+            if not self.alive():
+                return text in self.log()
+            time.sleep(0.05)
+        return False
+
+    def send_signal(self, sig) -> None:
+        if self.alive():
+            os.kill(self.pid, sig)
+
+    def wait(self, timeout: float):
+        """Exit code, or None if still running after ``timeout``."""
+        try:
+            return self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def stop(self, sig=signal.SIGINT, timeout: float = 5.0):
+        """Signal, wait, then SIGKILL the process (by its own pid only). Returns the code."""
+        try:
+            if self.alive():
+                self.send_signal(sig)
+                if self.wait(timeout) is None:
+                    self.proc.kill()
+                    self.proc.wait(timeout=5)
+            return self.proc.returncode
+        finally:
+            _LIVE.discard(self)
+            self._log.close()
+
+
+@atexit.register
+def _kill_leftovers():
+    for p in list(_LIVE):
+        try:
+            p.proc.kill()
+            p.proc.wait(timeout=2)
+        except Exception:
+            pass
+
+
+def start_loads_node(name: str, env: dict, log_dir: Path, *extra: str, params_file=PAPER,
+                     reliable_input: bool = True, depth: int | None = None) -> RosProcess:
+    """loads_node renamed to ``name`` (topics /<name>/...), paper config by default."""
+    args = []
+    if params_file:
+        args += ["--params-file", str(params_file)]
+    if name != "loads_node":
+        args += ["-r", f"__node:={name}"]
+    if reliable_input:
+        args += reliable(f"/{name}/kinematics", depth=depth)
+    args += list(extra)
+    return RosProcess(name, "loads_node", args, env, log_dir)
+
+
+def start_sim(name: str, env: dict, log_dir: Path, *extra: str,
+              reliable_output: bool = True) -> RosProcess:
+    args = ["-r", f"__node:={name}"] if name != "kinematics_sim" else []
+    if reliable_output:
+        args += reliable("/loads_node/kinematics", side="publisher")
+    args += list(extra)
+    return RosProcess(name, "kinematics_sim", args, env, log_dir)
+
+
+# ------------------------------------------------------------------------------------------
+# probe side (needs rclpy initialised)
+# ------------------------------------------------------------------------------------------
+def stamp_ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def ns_to_stamp(ns: int):
+    from builtin_interfaces.msg import Time
+    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+
+
+def diag_values(arr, node_name: str) -> dict | None:
+    """key -> value of ``node_name``'s status in a DiagnosticArray (None if absent)."""
+    for st in arr.status:
+        if st.name.startswith(f"{node_name}:"):
+            d = {kv.key: kv.value for kv in st.values}
+            d["_level"] = int.from_bytes(st.level, "little") if isinstance(st.level, bytes) \
+                else int(st.level)
+            d["_message"] = st.message
+            return d
+    return None
+
+
+def spin_until(node, pred, timeout: float, step: float = 0.01) -> bool:
+    """spin_once until ``pred()`` is true or the deadline passes; returns pred()."""
+    import rclpy
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pred():
+            return True
+        rclpy.spin_once(node, timeout_sec=step)
+    return bool(pred())
+
+
+def spin_for(node, seconds: float, step: float = 0.01) -> None:
+    import rclpy
+    deadline = time.monotonic() + seconds
+    while True:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            return
+        rclpy.spin_once(node, timeout_sec=min(step, left))
+
+
+def spin_future(node, future, timeout: float):
+    if not spin_until(node, future.done, timeout):
+        raise TimeoutError("service call did not complete in time")
+    return future.result()
+
+
+def fit_first_harmonic(t, y, omega, t_ref):
+    """Least squares y ~ c0 + Re(A e^{i omega (t - t_ref)}); returns complex A."""
+    import numpy as np
+    tau = np.asarray(t, float) - t_ref
+    A = np.column_stack([np.ones_like(tau), np.cos(omega * tau), -np.sin(omega * tau)])
+    c, *_ = np.linalg.lstsq(A, np.asarray(y, float), rcond=None)
+    return complex(c[1], c[2])
+
+
+def phase_deg(z: complex) -> float:
+    return math.degrees(math.atan2(z.imag, z.real))

@@ -1,0 +1,275 @@
+"""rosbag2-layout MCAP recording: a bag folder with ``metadata.yaml`` and one ``.mcap``.
+
+The MCAP is what ``ros2 bag record -s mcap`` writes on Jazzy: profile ``ros2``, schemas in
+``ros2msg`` encoding (the .msg text, then each nested type after a line of 80 ``=`` and
+``MSG: pkg/Type``), ``cdr`` messages, zstd-compressed chunks, a ``rosbag2`` metadata record;
+``metadata.yaml`` (version 9) is written when the bag is closed. Chunks are flushed to the
+operating system at least every ``flush_period`` seconds, so a hard kill loses at most the
+chunk in progress. Writing happens on a background thread; an I/O error (full disk,
+unwritable path) stops the recording, is reported once through ``error`` and never raises
+into the caller.
+"""
+from __future__ import annotations
+
+import os
+import queue
+import re
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from mcap.writer import CompressionType, Writer
+
+__all__ = ["message_definition", "BagWriter", "RELIABLE_QOS", "SENSOR_QOS"]
+
+_PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
+               "int32", "uint32", "int64", "uint64", "string", "wstring"}
+_SEP = "=" * 80
+
+
+def _share_dirs():
+    seen = []
+    for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) + [sys.prefix]:
+        if p and p not in seen:
+            seen.append(p)
+    return [Path(p) / "share" for p in seen]
+
+
+def _msg_text(pkg: str, name: str) -> str:
+    for share in _share_dirs():
+        f = share / pkg / "msg" / f"{name}.msg"
+        if f.is_file():
+            return f.read_text()
+    raise FileNotFoundError(f"message definition {pkg}/msg/{name}.msg not found under "
+                            f"AMENT_PREFIX_PATH or {sys.prefix}/share")
+
+
+def _dependencies(pkg: str, text: str):
+    for line in text.splitlines():
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        ftype, _, rest = line.partition(" ")
+        if "=" in rest:                                # a constant, not a field
+            continue
+        base = re.sub(r"\[.*\]$", "", re.sub(r"<=\d+", "", ftype))
+        if base in _PRIMITIVES:
+            continue
+        if base == "Header":
+            yield "std_msgs", "Header"
+        elif "/" in base:
+            parts = base.split("/")
+            yield parts[0], parts[-1]
+        else:
+            yield pkg, base
+
+
+def message_definition(type_name: str) -> str:
+    """The ros2msg schema text of ``pkg/msg/Name`` with its nested definitions, as rosbag2
+    writes it."""
+    pkg, _, name = type_name.split("/")
+    root = _msg_text(pkg, name)
+    out, seen, todo = [root.rstrip("\n")], set(), list(_dependencies(pkg, root))
+    while todo:
+        dep = todo.pop(0)
+        if dep in seen:
+            continue
+        seen.add(dep)
+        text = _msg_text(*dep)
+        out.append(f"{_SEP}\nMSG: {dep[0]}/{dep[1]}\n{text.rstrip(chr(10))}")
+        todo.extend(_dependencies(dep[0], text))
+    return "\n".join(out) + "\n"
+
+
+_INF = {"sec": 9223372036, "nsec": 854775807}
+
+
+def _qos(reliability: str, depth: int) -> dict:
+    return {"history": "keep_last", "depth": depth, "reliability": reliability,
+            "durability": "volatile", "deadline": dict(_INF), "lifespan": dict(_INF),
+            "liveliness": "automatic", "liveliness_lease_duration": dict(_INF),
+            "avoid_ros_namespace_conventions": False}
+
+
+RELIABLE_QOS = _qos("reliable", 10)
+SENSOR_QOS = _qos("best_effort", 5)
+
+
+def _qos_yaml(profiles, indent: str) -> str:
+    lines = []
+    for p in profiles:
+        first = True
+        for key, value in p.items():
+            lead = indent + ("- " if first else "  ")
+            first = False
+            if isinstance(value, dict):
+                lines.append(f"{lead}{key}:")
+                for k2, v2 in value.items():
+                    lines.append(f"{indent}    {k2}: {v2}")
+            else:
+                v = str(value).lower() if isinstance(value, bool) else value
+                lines.append(f"{lead}{key}: {v}")
+    return "\n".join(lines)
+
+
+@dataclass
+class _Topic:
+    name: str
+    type: str
+    qos: dict
+    channel_id: int = -1
+    count: int = 0
+
+
+@dataclass
+class BagWriter:
+    """Write a rosbag2 bag folder ``path`` (created; must not exist or be empty)."""
+    path: str
+    chunk_size: int = 256 * 1024
+    flush_period: float = 1.0
+    compression: str = "zstd"
+    topics: dict = field(default_factory=dict)
+    error: str = ""
+
+    def __post_init__(self):
+        self._q: queue.SimpleQueue = queue.SimpleQueue()
+        self._closed = False
+        self._start_ns = None
+        self._end_ns = None
+        self._count = 0
+        self._dropped = 0
+        folder = Path(self.path)
+        try:
+            if folder.exists() and any(folder.iterdir()):
+                raise FileExistsError(f"bag folder {folder} exists and is not empty")
+            folder.mkdir(parents=True, exist_ok=True)
+            self.mcap_path = folder / f"{folder.name}_0.mcap"
+            self._file = open(self.mcap_path, "wb")
+            comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                    "none": CompressionType.NONE}[self.compression]
+            self._writer = Writer(self._file, chunk_size=self.chunk_size, compression=comp)
+            self._writer.start(profile="ros2", library="ullt_ros")
+        except (OSError, KeyError) as exc:
+            self.error = f"cannot record to {self.path}: {exc}"
+            self._writer = None
+            return
+        self._thread = threading.Thread(target=self._run, name="ullt_bag_writer", daemon=True)
+        self._thread.start()
+
+    @property
+    def ok(self) -> bool:
+        return not self.error
+
+    @property
+    def message_count(self) -> int:
+        return self._count
+
+    def add_topic(self, name: str, type_name: str, qos: dict | None = None) -> None:
+        """Declare a topic before writing to it (its schema is looked up now)."""
+        if name in self.topics:
+            return
+        t = _Topic(name, type_name, qos or RELIABLE_QOS)
+        self.topics[name] = t
+        try:
+            definition = message_definition(type_name)
+        except OSError as exc:
+            self._fail(f"no schema for {type_name}: {exc}")
+            return
+        self._q.put(("topic", t, definition))
+
+    def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None):
+        """Queue one serialized (CDR) message; never blocks on I/O."""
+        if self.error or self._closed:
+            self._dropped += 1
+            return
+        self._q.put(("msg", topic, data, log_time_ns,
+                     log_time_ns if publish_time_ns is None else publish_time_ns))
+
+    def close(self, timeout: float = 10.0) -> None:
+        """Write the remaining messages, the MCAP summary and metadata.yaml."""
+        if self._closed:
+            return
+        self._closed = True
+        if self._writer is None:
+            return
+        self._q.put(("close",))
+        self._thread.join(timeout)
+
+    # -- writer thread ----------------------------------------------------------------------
+    def _fail(self, message: str) -> None:
+        if not self.error:
+            self.error = message
+
+    def _run(self) -> None:
+        w = self._writer
+        last_flush = time.monotonic()
+        while True:
+            try:
+                item = self._q.get(timeout=self.flush_period)
+            except queue.Empty:
+                item = None
+            try:
+                if item is None or time.monotonic() - last_flush >= self.flush_period:
+                    if not self.error:
+                        w.flush()                  # finish the chunk: it reaches the OS
+                    last_flush = time.monotonic()
+                if item is None:
+                    continue
+                kind = item[0]
+                if kind == "close":
+                    if not self.error:
+                        self._finish()
+                    self._file.close()
+                    return
+                if self.error:
+                    continue
+                if kind == "topic":
+                    _, t, definition = item
+                    sid = w.register_schema(name=t.type, encoding="ros2msg",
+                                            data=definition.encode())
+                    t.channel_id = w.register_channel(
+                        topic=t.name, message_encoding="cdr", schema_id=sid,
+                        metadata={"offered_qos_profiles": _qos_yaml([t.qos], ""),
+                                  "topic_type_hash": ""})
+                else:
+                    _, name, data, log_ns, pub_ns = item
+                    t = self.topics[name]
+                    if t.channel_id < 0:
+                        continue
+                    w.add_message(channel_id=t.channel_id, log_time=log_ns, publish_time=pub_ns,
+                                  sequence=t.count, data=data)
+                    t.count += 1
+                    self._count += 1
+                    self._start_ns = log_ns if self._start_ns is None else min(self._start_ns,
+                                                                               log_ns)
+                    self._end_ns = log_ns if self._end_ns is None else max(self._end_ns, log_ns)
+            except OSError as exc:
+                self._fail(f"recording stopped: {exc}")
+
+    def _metadata_yaml(self) -> str:
+        start = self._start_ns or 0
+        dur = (self._end_ns or start) - start
+        lines = ["rosbag2_bagfile_information:", "  version: 9", "  storage_identifier: mcap",
+                 "  duration:", f"    nanoseconds: {dur}", "  starting_time:",
+                 f"    nanoseconds_since_epoch: {start}", f"  message_count: {self._count}",
+                 "  topics_with_message_count:"]
+        for t in self.topics.values():
+            lines += ["    - topic_metadata:", f"        name: {t.name}", f"        type: {t.type}",
+                      "        serialization_format: cdr", "        offered_qos_profiles:",
+                      _qos_yaml([t.qos], "          "), '        type_description_hash: ""',
+                      f"      message_count: {t.count}"]
+        name = self.mcap_path.name
+        lines += ['  compression_format: ""', '  compression_mode: ""', "  relative_file_paths:",
+                  f"    - {name}", "  files:", f"    - path: {name}", "      starting_time:",
+                  f"        nanoseconds_since_epoch: {start}", "      duration:",
+                  f"        nanoseconds: {dur}", f"      message_count: {self._count}",
+                  "  custom_data: ~", "  ros_distro: jazzy", ""]
+        return "\n".join(lines)
+
+    def _finish(self) -> None:
+        text = self._metadata_yaml()
+        self._writer.add_metadata("rosbag2", {"serialized_metadata": text, "ROS_DISTRO": "jazzy"})
+        self._writer.finish()
+        (Path(self.path) / "metadata.yaml").write_text(text)

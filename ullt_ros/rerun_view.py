@@ -1,0 +1,126 @@
+"""Rerun view of the loads: spanwise C_l(y), C_m(y), LESP(y) (LEV sections in red) and time
+series of C_L, C_M, lift, moment, peak |LESP| against LESP_crit and the LEV warning.
+
+``RerunLog(mode=...)``: ``off``, ``spawn`` (start a viewer), ``connect`` (gRPC ``address``),
+``save`` (an .rrd ``path``). Logging is decimated to ``rate`` Hz of sample time, so a fast
+input stream costs a few calls every 1/rate seconds.
+"""
+from __future__ import annotations
+
+import math
+import uuid
+
+import numpy as np
+
+__all__ = ["RerunLog", "MODES", "ENTITIES"]
+
+MODES = ("off", "spawn", "connect", "save")
+ENTITIES = ("spanwise/cl", "spanwise/cm", "spanwise/lesp/all", "spanwise/lesp/lev",
+            "loads/CL", "loads/CM", "loads/lift", "loads/moment", "lesp/peak",
+            "lesp/critical", "lev/warning")
+_BLUE, _RED, _GREEN, _ORANGE, _GREY = ([70, 130, 220], [220, 50, 50], [60, 170, 90],
+                                       [240, 150, 40], [150, 150, 150])
+
+
+def _blueprint():
+    import rerun.blueprint as rrb
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                rrb.BarChartView(origin="spanwise/cl", name="C_l(y)  (abscissa y/s)"),
+                rrb.BarChartView(origin="spanwise/cm", name="C_m(y)  (abscissa y/s)"),
+                rrb.BarChartView(origin="spanwise/lesp", name="LESP(y): red = |LESP| > crit"),
+            ),
+            rrb.Vertical(
+                rrb.TimeSeriesView(origin="loads", contents=["loads/CL", "loads/CM"],
+                                   name="C_L, C_M"),
+                rrb.TimeSeriesView(origin="loads", contents=["loads/lift", "loads/moment"],
+                                   name="lift [N], moment [N m]"),
+                rrb.TimeSeriesView(origin="/", contents=["lesp/**", "lev/**"],
+                                   name="peak |LESP| vs LESP_crit, LEV warning"),
+            ),
+        ),
+        collapse_panels=True,
+    )
+
+
+class RerunLog:
+    """One Rerun recording stream (not the global one), configured by ``mode``."""
+
+    def __init__(self, mode: str = "off", *, path: str = "", address: str = "",
+                 rate: float = 10.0, stations=None, application_id: str = "ullt_ros"):
+        if mode not in MODES:
+            raise ValueError(f"rerun mode must be one of {', '.join(MODES)}")
+        self.mode = mode
+        self.period = 1.0 / rate if rate > 0 else 0.0
+        self._last = -math.inf
+        self.stations = None if stations is None else np.asarray(stations, dtype=float)
+        self.count = 0
+        self.rec = None
+        if mode == "off":
+            return
+        import rerun as rr
+        self._rr = rr
+        self.rec = rr.RecordingStream(application_id, recording_id=uuid.uuid4())
+        bp = _blueprint()
+        if mode == "save":
+            if not path:
+                raise ValueError("rerun mode 'save' needs a path")
+            self.rec.save(path, default_blueprint=bp)
+        elif mode == "spawn":
+            self.rec.spawn(default_blueprint=bp)
+        else:
+            self.rec.connect_grpc(address or None, default_blueprint=bp)
+        self._static()
+
+    def _static(self) -> None:
+        rr, rec = self._rr, self.rec
+        for name, color in (("loads/CL", _BLUE), ("loads/CM", _ORANGE), ("loads/lift", _BLUE),
+                            ("loads/moment", _ORANGE), ("lesp/peak", _BLUE),
+                            ("lesp/critical", _RED), ("lev/warning", _GREEN)):
+            rec.log(name, rr.SeriesLines(colors=[color], names=[name.split("/")[-1]]),
+                    static=True)
+
+    def due(self, t: float) -> bool:
+        """Whether a sample at stamp t [s] is to be logged (decimation)."""
+        return self.rec is not None and t - self._last >= self.period
+
+    def log(self, t: float, *, CL, CM, lift, moment, cl, cm, lesp, lev_flags, lev_warning,
+            lesp_critical, stations=None) -> None:
+        """Log one estimate at stamp t [s] if due (call ``due`` first to skip the work)."""
+        if not self.due(t):
+            return
+        self._last = t
+        rr, rec = self._rr, self.rec
+        st = self.stations if stations is None else np.asarray(stations, dtype=float)
+        rec.set_time("stamp", timestamp=t)
+        rec.set_time("sample", sequence=self.count)
+        self.count += 1
+        lesp = np.asarray(lesp, dtype=float)
+        if np.all(np.isfinite(lesp)):
+            flags = np.asarray(lev_flags, dtype=bool)
+            width = 0.8 * 2.0 / max(len(st), 1)
+            rec.log("spanwise/cl", rr.BarChart(np.asarray(cl), abscissa=st, widths=width,
+                                               color=_BLUE))
+            rec.log("spanwise/cm", rr.BarChart(np.asarray(cm), abscissa=st, widths=width,
+                                               color=_ORANGE))
+            rec.log("spanwise/lesp/all", rr.BarChart(np.where(flags, 0.0, lesp), abscissa=st,
+                                                     widths=width, color=_GREY))
+            rec.log("spanwise/lesp/lev", rr.BarChart(np.where(flags, lesp, 0.0), abscissa=st,
+                                                     widths=width, color=_RED))
+            rec.log("lesp/peak", rr.Scalars(float(np.max(np.abs(lesp)))))
+        for name, v in (("loads/CL", CL), ("loads/CM", CM), ("loads/lift", lift),
+                        ("loads/moment", moment)):
+            if v == v:
+                rec.log(name, rr.Scalars(float(v)))
+        rec.log("lesp/critical", rr.Scalars(float(lesp_critical)))
+        rec.log("lev/warning", rr.Scalars(1.0 if lev_warning else 0.0))
+
+    def close(self) -> None:
+        """Flush and close the stream (finalizes an .rrd)."""
+        if self.rec is not None:
+            try:
+                self.rec.flush()
+            finally:
+                self.rec.disconnect()
+                self.rec = None
