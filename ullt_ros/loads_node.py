@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import struct
 import sys
 import threading
 import time
@@ -34,12 +35,13 @@ from rclpy.qos_overriding_options import QoSOverridingOptions
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
-from ullt_msgs.msg import WingKinematics, WingLoads
+from ullt_msgs.msg import WingKinematics, WingLoads  # noqa: F401 (types of the topics)
 
 from . import params as P
 from .estimator import LoadEstimator, RejectedSample, Status
-from .messages import (JOINT_STATE_TYPE, KINEMATICS_TYPE, LOADS_TYPE, fill_invalid_loads,
-                       fill_loads, joint_state_sample, kinematics_sample)
+from .cdr import decode_kinematics
+from .messages import (JOINT_STATE_TYPE, KINEMATICS_TYPE, LOADS_TYPE, invalid_loads_bytes,
+                       joint_state_sample, kinematics_sample, loads_bytes)
 from .recording import RELIABLE_QOS, SENSOR_QOS, BagWriter
 from .rerun_view import RerunLog
 
@@ -166,7 +168,9 @@ class LoadsNode(Node):
 
     def _send(self, pub, key: str, msg) -> None:
         """Publish once-serialized bytes and record the same bytes."""
-        data = serialize_message(msg)
+        self._publish_bytes(pub, key, serialize_message(msg))
+
+    def _publish_bytes(self, pub, key: str, data: bytes) -> None:
         pub.publish(data)
         if self.recorder is not None:
             self._record(key, data)
@@ -270,7 +274,11 @@ class LoadsNode(Node):
         self.counts["received"] += 1
         if self.recorder is not None:
             self._record("kinematics", data)
-        msg = deserialize_message(data, WingKinematics)
+        try:
+            msg = decode_kinematics(data)
+        except (ValueError, struct.error) as exc:
+            self._reject("undecodable", f"WingKinematics bytes: {exc}")
+            return
         self._process(msg.header, kinematics_sample(msg), t_in)
 
     def _on_joint_state(self, data: bytes) -> None:
@@ -309,21 +317,16 @@ class LoadsNode(Node):
         return header.frame_id or self._values["frame_id"]
 
     def _publish_invalid(self, header, status) -> None:
-        m = WingLoads()
-        m.header.stamp = header.stamp
-        m.header.frame_id = self._frame(header)
         v = self._values
-        fill_invalid_loads(m, status, v["estimator_mode"], v["lesp_critical"],
-                           v["moment_reference"])
-        self._send(self.loads_pub, "loads", m)
+        data = invalid_loads_bytes(header.stamp, self._frame(header), status,
+                                   v["estimator_mode"], v["lesp_critical"],
+                                   v["moment_reference"])
+        self._publish_bytes(self.loads_pub, "loads", data)
         self.counts["published_invalid"] += 1
 
     def _publish(self, header, e, est) -> None:
-        m = WingLoads()
-        m.header.stamp = header.stamp
-        m.header.frame_id = frame = self._frame(header)
-        fill_loads(m, e, est)
-        self._send(self.loads_pub, "loads", m)
+        frame = self._frame(header)
+        self._publish_bytes(self.loads_pub, "loads", loads_bytes(header.stamp, frame, e, est))
         self.counts["published"] += 1
         self._last_est = e
         if self.rerun is not None and self.rerun.due(e.t):

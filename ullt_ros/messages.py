@@ -1,16 +1,18 @@
 """Conversions between ROS messages and the estimator, shared by ``loads_node`` and replay.
 
 Input readers work on any object with the message's attributes (rclpy messages, or
-messages decoded by mcap_ros2 from a bag).
+``cdr.Kinematics``); outputs are serialized bytes (``cdr.encode_loads``), published raw and
+recorded as they are.
 """
 from __future__ import annotations
 
 import math
 
+from .cdr import encode_loads
 from .estimator import LoadEstimate, LoadEstimator, RejectedSample
 
 __all__ = ["stamp_to_sec", "stamp_to_ns", "kinematics_sample", "joint_state_sample",
-           "fill_loads", "fill_invalid_loads", "KINEMATICS_TYPE", "JOINT_STATE_TYPE",
+           "loads_bytes", "invalid_loads_bytes", "KINEMATICS_TYPE", "JOINT_STATE_TYPE",
            "LOADS_TYPE"]
 
 KINEMATICS_TYPE = "ullt_msgs/msg/WingKinematics"
@@ -55,39 +57,26 @@ def joint_state_sample(msg, joints: tuple[str, str, str]) -> dict:
                 speed=None, rates=vel, accels=None)
 
 
-def fill_loads(m, e: LoadEstimate, est: LoadEstimator):
-    """Fill a ullt_msgs/WingLoads ``m`` (header set by the caller) from an estimate."""
+def loads_bytes(stamp, frame_id: str, e: LoadEstimate, est: LoadEstimator) -> bytes:
+    """Serialized ullt_msgs/WingLoads answering the sample with header ``stamp``."""
     cfg = est.config
-    m.lift_coefficient = e.CL
-    m.moment_coefficient = e.CM
-    m.lift = e.lift
-    m.pitching_moment = e.moment
-    m.moment_reference = cfg.xm
-    m.freestream_speed = e.speed
-    m.reduced_frequency = e.k
-    m.span_stations = est.table.stations
-    m.cl = e.cl
-    m.cm = e.cm
-    m.lesp = e.lesp
-    if e.lesp_amplitude is not None:
-        m.lesp_amplitude = e.lesp_amplitude
-    m.lesp_critical = cfg.lesp_critical
-    m.lev_flags = e.lev_flags.tolist()
-    m.lev_warning = e.lev_warning
-    m.estimator_mode = cfg.mode
-    m.status = int(e.status)
-    m.valid = e.valid
-    return m
+    return encode_loads(
+        stamp.sec, stamp.nanosec, frame_id, lift_coefficient=e.CL, moment_coefficient=e.CM,
+        lift=e.lift, pitching_moment=e.moment, moment_reference=cfg.xm,
+        freestream_speed=e.speed, reduced_frequency=e.k, span_stations=est.table.stations,
+        cl=e.cl, cm=e.cm, lesp=e.lesp,
+        lesp_amplitude=() if e.lesp_amplitude is None else e.lesp_amplitude,
+        lesp_critical=cfg.lesp_critical, lev_flags=e.lev_flags, lev_warning=e.lev_warning,
+        estimator_mode=cfg.mode, status=int(e.status), valid=e.valid)
 
 
-def fill_invalid_loads(m, status: int, mode: str, lesp_critical: float, xm: float):
+def invalid_loads_bytes(stamp, frame_id: str, status: int, mode: str, lesp_critical: float,
+                        xm: float) -> bytes:
     """A WingLoads that answers a sample without any value (e.g. while the model builds)."""
     nan = math.nan
-    m.lift_coefficient = m.moment_coefficient = m.lift = m.pitching_moment = nan
-    m.reduced_frequency = m.freestream_speed = nan
-    m.lesp_critical = float(lesp_critical)
-    m.moment_reference = float(xm)
-    m.estimator_mode = mode
-    m.status = int(status)
-    m.valid = False
-    return m
+    return encode_loads(
+        stamp.sec, stamp.nanosec, frame_id, lift_coefficient=nan, moment_coefficient=nan,
+        lift=nan, pitching_moment=nan, moment_reference=float(xm), freestream_speed=nan,
+        reduced_frequency=nan, span_stations=(), cl=(), cm=(), lesp=(), lesp_amplitude=(),
+        lesp_critical=float(lesp_critical), lev_flags=(), lev_warning=False,
+        estimator_mode=mode, status=int(status), valid=False)

@@ -14,6 +14,7 @@ import argparse
 import json
 import math
 import os
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -24,8 +25,9 @@ import yaml
 from . import params as P
 from .conventions import CONVENTIONS
 from .estimator import LoadEstimator, RejectedSample
-from .messages import (JOINT_STATE_TYPE, KINEMATICS_TYPE, LOADS_TYPE, fill_loads,
-                       joint_state_sample, kinematics_sample)
+from .cdr import decode_kinematics
+from .messages import (JOINT_STATE_TYPE, KINEMATICS_TYPE, LOADS_TYPE, joint_state_sample,
+                       kinematics_sample, loads_bytes)
 from .solve import _Parser, _positive
 
 __all__ = ["read_bag", "replay", "summarize", "main"]
@@ -64,9 +66,9 @@ def read_bag(path, topics=None):
     from mcap.records import Channel, Message, Schema
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
-    from ullt_msgs.msg import WingKinematics
 
-    classes = {KINEMATICS_TYPE: WingKinematics, JOINT_STATE_TYPE: JointState}
+    decoders = {KINEMATICS_TYPE: decode_kinematics,
+                JOINT_STATE_TYPE: lambda data: deserialize_message(data, JointState)}
     records, problems = [], []
     for f in _mcap_files(Path(path)):
         schemas, channels = {}, {}
@@ -80,11 +82,10 @@ def read_bag(path, topics=None):
                         channels[rec.id] = (rec.topic, schemas.get(rec.schema_id, ""))
                     elif isinstance(rec, Message):
                         topic, type_name = channels.get(rec.channel_id, ("", ""))
-                        cls = classes.get(type_name)
-                        if cls is None or (topics and topic not in topics):
+                        decode = decoders.get(type_name)
+                        if decode is None or (topics and topic not in topics):
                             continue
-                        records.append((topic, type_name, rec.log_time,
-                                        deserialize_message(rec.data, cls)))
+                        records.append((topic, type_name, rec.log_time, decode(rec.data)))
         except Exception as exc:  # truncated chunk, bad CRC, garbage: keep what was read
             problems.append(f"{f}: read stopped after {len(records) - n_before} messages: "
                             f"{type(exc).__name__}: {exc or 'truncated or corrupt file'}")
@@ -107,13 +108,12 @@ def _params_from_file(path: str | None) -> dict:
 def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None,
            joint_states_topic=None, out_dir=None, rrd=True, bag=True, progress=None):
     """Run the estimator over ``records``; returns (result dict of arrays, estimator)."""
-    from rclpy.serialization import serialize_message
-    from ullt_msgs.msg import WingLoads
-
     from .recording import RELIABLE_QOS, BagWriter
     from .rerun_view import RerunLog
 
+    t_build = time.perf_counter()
     est = LoadEstimator(P.estimator_config(values))
+    build_seconds = time.perf_counter() - t_build
     kin = [r for r in records if r[1] == KINEMATICS_TYPE
            and (kinematics_topic is None or r[0] == kinematics_topic)]
     use_js = not kin or joint_states_topic is not None
@@ -126,7 +126,10 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
     if out_dir is not None:
         os.makedirs(out_dir, exist_ok=True)
         if bag:
-            writer = BagWriter(str(Path(out_dir) / "loads_bag"))
+            target = Path(out_dir) / "loads_bag"
+            if (target / "metadata.yaml").is_file() or target.is_dir() and not any(target.iterdir()):
+                shutil.rmtree(target)                 # a previous replay's output
+            writer = BagWriter(str(target))
             writer.add_topic(loads_topic, LOADS_TYPE, RELIABLE_QOS)
         if rrd:
             rr = RerunLog("save", path=str(Path(out_dir) / "replay.rrd"),
@@ -144,6 +147,7 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
     t0 = None
     used = 0
     last_report = time.monotonic()
+    t_loop = time.perf_counter()
     for i, (topic, type_name, log_ns, msg) in enumerate(kin):
         try:
             sample = (kinematics_sample(msg) if type_name == KINEMATICS_TYPE
@@ -165,10 +169,8 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
         status[j] = int(e.status)
         q[j] = (sample["heave"] / est.cbar, sample["pitch"], sample["flap"])
         if writer is not None:
-            m = WingLoads()
-            m.header = msg.header
-            fill_loads(m, e, est)
-            writer.write(loads_topic, serialize_message(m), log_ns)
+            writer.write(loads_topic, loads_bytes(msg.header.stamp, msg.header.frame_id, e, est),
+                         log_ns)
         if rr is not None and rr.due(e.t):
             rr.log(e.t, CL=e.CL, CM=e.CM, lift=e.lift, moment=e.moment, cl=e.cl, cm=e.cm,
                    lesp=e.lesp, lev_flags=e.lev_flags, lev_warning=e.lev_warning,
@@ -176,6 +178,7 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
         if progress is not None and (i & 1023) == 0 and time.monotonic() - last_report > 0.2:
             last_report = time.monotonic()
             progress(i + 1, n)
+    loop_seconds = time.perf_counter() - t_loop
     if progress is not None:
         progress(n, n)
     if writer is not None:
@@ -186,6 +189,7 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
     result = dict(t=t_arr[sl], CL=CL[sl], CM=CM[sl], lift=lift[sl], moment=mom[sl],
                   lesp=lesp[sl], lev=lev[sl], status=status[sl], q=q[sl], rejected=rejected,
                   input_messages=n, source="JointState" if use_js else "WingKinematics",
+                  model_build_seconds=build_seconds, loop_seconds=loop_seconds,
                   bag_error=writer.error if writer is not None else "")
     return result, est
 
@@ -345,7 +349,9 @@ def main(argv=None) -> int:
     elapsed = time.perf_counter() - t_start
     s = summarize(res, est)
     s["replay_seconds"] = elapsed
-    s["samples_per_second"] = s["samples"] / elapsed if elapsed > 0 else math.nan
+    s["model_build_seconds"] = res["model_build_seconds"]
+    loop = res["loop_seconds"]
+    s["samples_per_second"] = s["samples"] / loop if loop > 0 else math.nan
     s["read_problems"] = problems
     s["output_dir"] = out_dir
     if res["bag_error"]:
@@ -356,8 +362,8 @@ def main(argv=None) -> int:
         print(json.dumps(s))
     else:
         print(format_summary(s))
-        print(f"  {s['samples']} samples in {elapsed:.2f} s ({s['samples_per_second']:.0f}/s); "
-              f"outputs in {out_dir}")
+        print(f"  {s['samples']} samples at {s['samples_per_second']:.0f}/s "
+              f"(+ {s['model_build_seconds']:.2f} s model build); outputs in {out_dir}")
     if not records:
         print("ullt_replay: error: no WingKinematics or JointState messages read",
               file=sys.stderr)
