@@ -15,6 +15,8 @@
   <exec_depend>ullt_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <!-- recording and Rerun: pip packages mcap, mcap-ros2-support, rerun-sdk (tools/requirements.txt) -->
 
   <test_depend>python3-pytest</test_depend>
 
