@@ -214,7 +214,7 @@ class LoadEstimator:
                    | Status.FREQUENCY_OUT_OF_RANGE | Status.MODEL_REBUILDING)
 
     def __init__(self, config: EstimatorConfig, table: TransferTable | None = None,
-                 model: StateSpaceModel | None = None, refits_per_cycle: int = 4):
+                 model: StateSpaceModel | None = None, refits_per_cycle: int = 2):
         self.config = config
         self.wing = config.wing
         self.cbar = config.wing.mean_chord
@@ -637,7 +637,7 @@ def _upward_crossings(t, x, hyst):
     return np.array(out)
 
 
-def _harmonic_fit(tau, q, omega, N, iters=3):
+def _harmonic_fit(tau, q, omega, N, iters=2):
     """Least-squares fit q ~ sum_n Re(Q_n e^{i n omega tau}) with Gauss-Newton on omega.
 
     Returns (omega, Q (N+1, 3) complex, relative rms residual)."""
@@ -657,7 +657,7 @@ def _harmonic_fit(tau, q, omega, N, iters=3):
             break
         step = num / den
         omega += step
-        if abs(step) < 1e-12 * omega:
+        if abs(step) < 1e-10 * omega:
             break
     wt = np.outer(tau, n * omega)
     A = np.concatenate([np.cos(wt), -np.sin(wt[:, 1:])], axis=1)
