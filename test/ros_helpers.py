@@ -48,11 +48,11 @@ def reliable(topic: str, side: str = "subscription", depth: int | None = None) -
 class RosProcess:
     """One node process; output (stdout + stderr, i.e. the ROS log) goes to a file."""
 
-    def __init__(self, name: str, script: str, ros_args: list[str], env: dict, log_dir: Path):
+    def __init__(self, name: str, argv: list[str], env: dict, log_dir: Path):
         self.name = name
         self.log_path = Path(log_dir) / f"{name}.log"
         self._log = open(self.log_path, "wb")
-        self.argv = [str(BIN / script), "--ros-args", *ros_args]
+        self.argv = [str(a) for a in argv]
         self.proc = subprocess.Popen(self.argv, stdout=self._log, stderr=subprocess.STDOUT,
                                      stdin=subprocess.DEVNULL, env=env, cwd=REPO,
                                      start_new_session=True)
@@ -130,7 +130,7 @@ def start_loads_node(name: str, env: dict, log_dir: Path, *extra: str, params_fi
     if reliable_input:
         args += reliable(f"/{name}/kinematics", depth=depth)
     args += list(extra)
-    return RosProcess(name, "loads_node", args, env, log_dir)
+    return RosProcess(name, [BIN / "loads_node", "--ros-args", *args], env, log_dir)
 
 
 def start_sim(name: str, env: dict, log_dir: Path, *extra: str,
@@ -139,7 +139,7 @@ def start_sim(name: str, env: dict, log_dir: Path, *extra: str,
     if reliable_output:
         args += reliable("/loads_node/kinematics", side="publisher")
     args += list(extra)
-    return RosProcess(name, "kinematics_sim", args, env, log_dir)
+    return RosProcess(name, [BIN / "kinematics_sim", "--ros-args", *args], env, log_dir)
 
 
 # ------------------------------------------------------------------------------------------
@@ -166,25 +166,32 @@ def diag_values(arr, node_name: str) -> dict | None:
     return None
 
 
-def spin_until(node, pred, timeout: float, step: float = 0.01) -> bool:
-    """spin_once until ``pred()`` is true or the deadline passes; returns pred()."""
+def _spinner(node, executor):
+    if executor is not None:
+        return lambda t: executor.spin_once(timeout_sec=t)
     import rclpy
+    return lambda t: rclpy.spin_once(node, timeout_sec=t)
+
+
+def spin_until(node, pred, timeout: float, step: float = 0.01, executor=None) -> bool:
+    """spin_once until ``pred()`` is true or the deadline passes; returns pred()."""
+    spin = _spinner(node, executor)
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if pred():
             return True
-        rclpy.spin_once(node, timeout_sec=step)
+        spin(step)
     return bool(pred())
 
 
-def spin_for(node, seconds: float, step: float = 0.01) -> None:
-    import rclpy
+def spin_for(node, seconds: float, step: float = 0.01, executor=None) -> None:
+    spin = _spinner(node, executor)
     deadline = time.monotonic() + seconds
     while True:
         left = deadline - time.monotonic()
         if left <= 0:
             return
-        rclpy.spin_once(node, timeout_sec=min(step, left))
+        spin(min(step, left))
 
 
 def spin_future(node, future, timeout: float):

@@ -157,16 +157,17 @@ def stream(ros):
             node.destroy_subscription(s)
 
 
+@pytest.fixture(scope="module")
+def reference():
+    return ULLTSolver(Wing.rectangular(3, CHORD)).solve(K, heave(), xm=0.5)
+
+
 def _window(msgs, t_end, length):
     return [m for m in msgs if t_end - length <= stamp_ns(m.header.stamp) * 1e-9 <= t_end]
 
 
 @pytest.mark.timeout(90)
 class TestStream:
-    @pytest.fixture(scope="class")
-    def reference(self):
-        return ULLTSolver(Wing.rectangular(3, CHORD)).solve(K, heave(), xm=0.5)
-
     @pytest.mark.parametrize("name,mode", [("loads_node", "harmonic"),
                                            ("loads_ss", "state_space")])
     def test_steady_state_first_harmonic_matches_ullt(self, stream, reference, name, mode):
@@ -194,7 +195,12 @@ class TestStream:
         assert d is not None and d.get("rejected", "0") == "0", d
 
     def test_joint_state_input_matches_wing_kinematics(self, stream):
-        """JointState (no speed: default_speed = the sim's speed) gives the same loads."""
+        """JointState (no speed: default_speed = the sim's speed) gives the same loads.
+
+        Compared per stamp, relative to the CL amplitude: the two nodes' harmonic fit
+        windows differ (each discovered the sim at its own time) and the sim's stamps carry
+        +-256 ns of float rounding, so near zero crossings CL itself differs by ~1e-7 of
+        the amplitude, i.e. far more than 1e-6 of the local |CL|."""
         k = {stamp_ns(m.header.stamp): m for m in stream.loads["loads_node"] if m.valid}
         j = {stamp_ns(m.header.stamp): m for m in stream.loads["loads_js"] if m.valid}
         t_from = max(min(k), min(j)) + int(3 * PERIOD * 1e9)
@@ -202,9 +208,8 @@ class TestStream:
         assert len(common) >= 2 * PERIOD * 200 * 0.9, len(common)
         a = np.array([k[s].lift_coefficient for s in common])
         b = np.array([j[s].lift_coefficient for s in common])
-        floor = 1e-3 * np.abs(a).max()              # only guards exact zero crossings
-        rel = np.abs(a - b) / np.maximum(np.abs(a), floor)
-        assert rel.max() < 1e-6, f"max relative CL difference {rel.max():.2e}"
+        rel = np.abs(a - b) / np.abs(a).max()
+        assert rel.max() < 1e-6, f"max CL difference {rel.max():.2e} of the amplitude"
         assert all(j[s].freestream_speed == U for s in common)
         assert stream.diag["loads_js"].get("rejected", "0") == "0"
 
@@ -463,8 +468,11 @@ class TestDriven:
         assert len(drv.answers[repeated]) == 1
         assert all(drv.answers[s][-1].valid for s in good), \
             "a rejected sample disturbed the estimator"
+        assert drv.proc.alive()
 
-        # absurd frequency: 1 kHz heave on a 0.1 m chord at 0.1 m/s (k ~ 3000)
+    def test_absurd_frequency_flagged_out_of_range(self, drv):
+        """1 kHz heave on a 0.1 m chord at 0.1 m/s (k ~ 3000): FREQUENCY_OUT_OF_RANGE."""
+        drv.until_valid()
         absurd = []
         for n in range(600):
             s = drv.t0 + int(round(drv.i * drv.DT * 1e9)) + n * 50_000    # 20 kHz stamps
@@ -482,9 +490,19 @@ class TestDriven:
         assert not any(m.valid for m in tail)
         assert all(m.status & FREQ_OUT_OF_RANGE for m in tail[-300:])
         assert first < 100, f"{first} absurd samples answered before the tracker flagged them"
+        assert drv.proc.alive()
 
-        # still alive and answering, and valid again on good samples
-        drv.until_valid()
+    def test_recovers_after_absurd_frequency(self, drv):
+        """Good samples after the absurd burst are answered and valid again within 10 cycles.
+
+        Fails (estimator bug): the tracker keeps the burst's omega, its 2-cycle window then
+        holds a single 200 Hz sample, samples-per-cycle is 0/0 = NaN and
+        ``min(4096, nan)`` sets the refit interval to 4096 samples (20 s here): every
+        answer stays FREQUENCY_OUT_OF_RANGE until then."""
+        assert drv.proc.alive()
+        m = drv.answer(drv.good(1)[0])          # answered at all
+        assert m.freestream_speed == U
+        drv.until_valid(max_samples=int(10 * PERIOD / drv.DT))
         assert drv.proc.alive()
 
 

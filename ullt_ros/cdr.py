@@ -1,5 +1,6 @@
-"""Fast CDR codecs for the two hot messages: decode ullt_msgs/WingKinematics, encode
-ullt_msgs/WingLoads (little-endian XCDR1, as rmw_fastrtps serializes them).
+"""Fast CDR codecs for the hot messages: decode ullt_msgs/WingKinematics, encode
+ullt_msgs/WingLoads and geometry_msgs/WrenchStamped (little-endian XCDR1, as rmw_fastrtps
+serializes them).
 
 Building and (de)serializing rclpy message objects costs ~100 µs each; these take a few µs.
 The byte layout follows msg_defs/msg/*.msg field by field; the tests round-trip both codecs
@@ -12,7 +13,7 @@ import struct
 
 import numpy as np
 
-__all__ = ["Kinematics", "decode_kinematics", "encode_loads"]
+__all__ = ["Kinematics", "decode_kinematics", "encode_loads", "encode_wrench"]
 
 _ENCAPSULATION = b"\x00\x01\x00\x00"         # CDR little endian, no options
 _KIN_FIELDS = ("freestream_speed", "heave", "pitch", "flap", "heave_rate", "pitch_rate",
@@ -89,27 +90,90 @@ class _Buf:
             self.add(a.tobytes())
 
 
+_LOADS_SCALARS = ("lift_coefficient", "moment_coefficient", "lift", "pitching_moment",
+                  "moment_reference", "freestream_speed", "reduced_frequency")
+_LOADS_ARRAYS = ("span_stations", "cl", "cm", "lesp", "lesp_amplitude")
+
+
+class _LoadsLayout:
+    """Byte offsets of one WingLoads layout (frame, array lengths, mode string): encoding
+    then copies a template and fills it in place."""
+
+    def __init__(self, frame_id: str, sizes: tuple, n_flags: int, mode: str):
+        b = _Buf()
+        self.head = len(_ENCAPSULATION)                    # sec, nanosec
+        b.add(b"\x00" * 8)
+        b.string(frame_id)
+        b.align(8)
+        self.scalars = 4 + b.n
+        b.add(b"\x00" * 56)
+        self.arrays = []
+        for n in sizes:
+            b.align(4)
+            b.add(struct.pack("<I", n))
+            if n:
+                b.align(8)
+            self.arrays.append(4 + b.n)
+            b.add(b"\x00" * (8 * n))
+        b.align(8)
+        self.crit = 4 + b.n
+        b.add(b"\x00" * 8)
+        b.add(struct.pack("<I", n_flags))
+        self.flags = 4 + b.n
+        b.add(b"\x00" * n_flags)
+        self.lev = 4 + b.n
+        b.add(b"\x00")
+        b.string(mode)
+        b.align(2)
+        self.status = 4 + b.n
+        b.add(b"\x00\x00\x00")
+        self.template = b"".join(b.parts)
+
+
+_LAYOUTS: dict = {}
+_SEVEN = struct.Struct("<7d")
+_STAMP = struct.Struct("<iI")
+_DOUBLE = struct.Struct("<d")
+_STATUS_VALID = struct.Struct("<HB")
+
+
 def encode_loads(sec: int, nanosec: int, frame_id: str, *, lift_coefficient, moment_coefficient,
                  lift, pitching_moment, moment_reference, freestream_speed, reduced_frequency,
                  span_stations, cl, cm, lesp, lesp_amplitude, lesp_critical, lev_flags,
                  lev_warning, estimator_mode, status, valid) -> bytes:
     """Serialize a ullt_msgs/WingLoads from its field values (arrays: any float sequence)."""
+    arrays = [np.asarray(a, dtype="<f8") for a in
+              (span_stations, cl, cm, lesp, lesp_amplitude)]
+    flags = np.asarray(lev_flags, dtype=np.uint8)
+    key = (frame_id, tuple(a.size for a in arrays), flags.size, estimator_mode)
+    lay = _LAYOUTS.get(key)
+    if lay is None:
+        if len(_LAYOUTS) > 256:
+            _LAYOUTS.clear()
+        lay = _LAYOUTS[key] = _LoadsLayout(frame_id, key[1], flags.size, estimator_mode)
+    buf = bytearray(lay.template)
+    _STAMP.pack_into(buf, lay.head, sec, nanosec)
+    _SEVEN.pack_into(buf, lay.scalars, lift_coefficient, moment_coefficient, lift,
+                     pitching_moment, moment_reference, freestream_speed, reduced_frequency)
+    for off, a in zip(lay.arrays, arrays):
+        if a.size:
+            buf[off:off + 8 * a.size] = a.tobytes()
+    _DOUBLE.pack_into(buf, lay.crit, lesp_critical)
+    if flags.size:
+        buf[lay.flags:lay.flags + flags.size] = flags.tobytes()
+    buf[lay.lev] = 1 if lev_warning else 0
+    _STATUS_VALID.pack_into(buf, lay.status, status, 1 if valid else 0)
+    return bytes(buf)
+
+
+_WRENCH = struct.Struct("<6d")
+
+
+def encode_wrench(sec: int, nanosec: int, frame_id: str, force, torque) -> bytes:
+    """Serialize a geometry_msgs/WrenchStamped."""
     b = _Buf()
-    b.add(struct.pack("<iI", sec, nanosec))
+    b.add(_STAMP.pack(sec, nanosec))
     b.string(frame_id)
     b.align(8)
-    b.add(struct.pack("<7d", lift_coefficient, moment_coefficient, lift, pitching_moment,
-                      moment_reference, freestream_speed, reduced_frequency))
-    for a in (span_stations, cl, cm, lesp, lesp_amplitude):
-        b.doubles(a)
-    b.align(8)
-    b.add(struct.pack("<d", lesp_critical))
-    flags = np.ascontiguousarray(lev_flags, dtype=np.uint8)
-    b.add(struct.pack("<I", flags.size))      # already 4-aligned after a float64
-    b.add(flags.tobytes())
-    b.add(b"\x01" if lev_warning else b"\x00")
-    b.string(estimator_mode)
-    b.align(2)
-    b.add(struct.pack("<H", status))
-    b.add(b"\x01" if valid else b"\x00")
+    b.add(_WRENCH.pack(*force, *torque))
     return b"".join(b.parts)

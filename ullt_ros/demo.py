@@ -76,7 +76,7 @@ def run_live(out: Path, cycles: float, rate: float, mode: str) -> Path:
     sim_cmd = [sys.executable, "-m", "ullt_ros.kinematics_sim", "--ros-args",
                "-p", "motion:=heave", "-p", f"reduced_frequency:={K}",
                "-p", f"heave_amplitude:={H0_STAR * CHORD}", "-p", f"speed:={SPEED}",
-               "-p", f"chord:={CHORD}", "-p", f"rate:={rate}",
+               "-p", f"chord:={CHORD}", "-p", f"rate:={rate}", "-p", "wait_for_subscribers:=1",
                "-p", f"duration:={cycles * period:.3f}"]
     node_log, sim_log = out / "loads_node.log", out / "kinematics_sim.log"
     with open(node_log, "w") as f:

@@ -36,14 +36,14 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import optimize
 
 from .conventions import LESP_CRITICAL_PAPER
 from .geometry import Wing
-from .transfer import MODES, TransferTable
+from .transfer import TransferTable
 from .ullt import DEFAULT_TERMS, default_stations
 
 __all__ = ["Status", "EstimatorConfig", "LoadEstimate", "LoadEstimator", "StateSpaceModel",
@@ -428,8 +428,10 @@ class LoadEstimator:
         ks = (omega * self.cbar / (2 * Uw)) * np.arange(N + 1)
         self._omega = omega
         self._t_ref = t_ref
-        spc = (tw.size - 1) / (tw[-1] - tw[0]) * (2 * math.pi / omega)   # samples per cycle
-        self._refit_every = int(max(1, min(4096, spc // self.refits_per_cycle)))
+        span = tw[-1] - tw[0]
+        spc = (tw.size - 1) / span * (2 * math.pi / omega) if span > 0 else 0.0  # per cycle
+        self._refit_every = int(max(1, min(4096, spc // self.refits_per_cycle))) \
+            if math.isfinite(spc) else 8
         if not (0 < ks[1] <= self.table.k_max):
             self._status_h = int(Status.FREQUENCY_OUT_OF_RANGE)
             return

@@ -12,10 +12,9 @@ rate is exact; ``duration`` > 0 stops after that many seconds of samples and exi
 from __future__ import annotations
 
 import math
+import time
 
-import rclpy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.qos_overriding_options import QoSOverridingOptions
@@ -24,6 +23,7 @@ from sensor_msgs.msg import JointState
 from ullt_msgs.msg import WingKinematics
 
 from .kinematics import Harmonic, Kinematics, reduced_to_hz
+from .rosmain import spin_node
 
 MOTIONS = ("heave", "pitch", "flap", "flapping", "sweep")
 
@@ -92,6 +92,8 @@ class KinematicsSim(Node):
                 description="WingKinematics topic (default: loads_node's input)", read_only=True)),
             "burst_period": (0.002, ParameterDescriptor(description="timer period [s]",
                                                         floating_point_range=fr(1e-4, 1.0))),
+            "wait_for_subscribers": (0, ParameterDescriptor(
+                description="start only when this many subscribers matched (or after 20 s)")),
         }
         for name, (default, desc) in spec.items():
             self.declare_parameter(name, default, desc)
@@ -119,7 +121,13 @@ class KinematicsSim(Node):
     def _tick(self):
         now = self.get_clock().now().nanoseconds * 1e-9
         if self.t0 is None:
+            if self.wall0 is None:
+                self.wall0 = time.monotonic()
+            if (self.pub.get_subscription_count() < self.values["wait_for_subscribers"]
+                    and time.monotonic() - self.wall0 < 20.0):
+                return
             self.t0 = now
+            self.t0_ns = self.get_clock().now().nanoseconds
         rate, dur = self.values["rate"], self.values["duration"]
         due = int((now - self.t0) * rate) + 1
         if dur > 0:
@@ -132,7 +140,7 @@ class KinematicsSim(Node):
 
     def _send(self, t):
         q, qd, qdd = self.kin.sample(t)
-        stamp = Time(nanoseconds=int(round((self.t0 + t) * 1e9))).to_msg()
+        stamp = Time(nanoseconds=self.t0_ns + round(t * 1e9)).to_msg()   # exact ns timeline
         v = self.values
         m = WingKinematics()
         m.header.stamp = stamp
@@ -158,18 +166,7 @@ class KinematicsSim(Node):
 
 
 def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = KinematicsSim()
-        while rclpy.ok() and not node.done:
-            rclpy.spin_once(node, timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    spin_node(KinematicsSim, args)
 
 
 if __name__ == "__main__":

@@ -23,12 +23,10 @@ import time
 from collections import Counter, deque
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.qos_overriding_options import QoSOverridingOptions
@@ -39,11 +37,12 @@ from ullt_msgs.msg import WingKinematics, WingLoads  # noqa: F401 (types of the 
 
 from . import params as P
 from .estimator import LoadEstimator, RejectedSample, Status
-from .cdr import decode_kinematics
+from .cdr import decode_kinematics, encode_wrench
 from .messages import (JOINT_STATE_TYPE, KINEMATICS_TYPE, LOADS_TYPE, invalid_loads_bytes,
                        joint_state_sample, kinematics_sample, loads_bytes)
 from .recording import RELIABLE_QOS, SENSOR_QOS, BagWriter
 from .rerun_view import RerunLog
+from .rosmain import spin_node
 
 
 def _descriptor(p: P.Param) -> ParameterDescriptor:
@@ -207,17 +206,21 @@ class LoadsNode(Node):
             with self._lock:
                 est = self._estimator
                 if est is not None:
-                    est.config = dataclasses.replace(
-                        est.config, density=float(self._values["density"]),
-                        speed=float(self._values["default_speed"]),
-                        min_speed=max(float(self._values["min_speed"]), 1e-12),
-                        lesp_critical=float(self._values["lesp_critical"]))
+                    est.config = self._flow_config(est.config)
         for name, timer in (("lev_warning_period", "_lev_timer"),
                             ("diagnostics_period", "_diag_timer")):
             if any(p.name == name for p in changes):
                 self.destroy_timer(getattr(self, timer))
                 cb = self._lev_tick if timer == "_lev_timer" else self._diag_tick
                 setattr(self, timer, self.create_timer(self._values[name], cb))
+
+    def _flow_config(self, config):
+        """``config`` with the current flow parameters (no rebuild needed for these)."""
+        v = self._values
+        return dataclasses.replace(config, density=float(v["density"]),
+                                   speed=float(v["default_speed"]),
+                                   min_speed=max(float(v["min_speed"]), 1e-12),
+                                   lesp_critical=float(v["lesp_critical"]))
 
     def _build_estimator(self, blocking: bool) -> None:
         """Build the transfer table (and fit) off the executor thread; samples arriving
@@ -243,6 +246,8 @@ class LoadsNode(Node):
                         values.clear()
                         values.update(self._values)
                         continue
+                    if est is not None:            # flow values set during the build
+                        est.config = self._flow_config(est.config)
                     self._estimator = est
                     self._build_error = err
                     self._rebuilding = False
@@ -335,12 +340,9 @@ class LoadsNode(Node):
                            lev_warning=e.lev_warning, lesp_critical=est.config.lesp_critical,
                            stations=est.table.stations)
         if e.valid:
-            w = WrenchStamped()
-            w.header.stamp = header.stamp
-            w.header.frame_id = frame
-            w.wrench.force.z = e.lift
-            w.wrench.torque.y = -e.moment
-            self._send(self.wrench_pub, "wrench", w)
+            self._publish_bytes(self.wrench_pub, "wrench", encode_wrench(
+                header.stamp.sec, header.stamp.nanosec, frame, (0.0, 0.0, e.lift),
+                (0.0, -e.moment, 0.0)))
             if e.lev_warning != self._lev_state:
                 self._lev_state = e.lev_warning
                 self._send(self.lev_pub, "lev", Bool(data=e.lev_warning))
@@ -403,17 +405,7 @@ class LoadsNode(Node):
 
 
 def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = LoadsNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    spin_node(LoadsNode, args)
 
 
 if __name__ == "__main__":

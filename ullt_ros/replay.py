@@ -10,7 +10,6 @@ and whatever could be read is still analysed.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os

@@ -25,40 +25,29 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def _positive(name):
+def _number(name, ok, what):
+    """argparse type: a float for which ``ok(v)`` holds, else a clear one-line error."""
     def conv(text):
         try:
             v = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}")
-        if not (math.isfinite(v) and v > 0):
-            raise argparse.ArgumentTypeError(f"{name} must be positive and finite, got {text}")
+        if not ok(v):
+            raise argparse.ArgumentTypeError(f"{name} must be {what}, got {text}")
         return v
     return conv
+
+
+def _positive(name):
+    return _number(name, lambda v: math.isfinite(v) and v > 0, "positive and finite")
 
 
 def _nonneg(name):
-    def conv(text):
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}")
-        if not (math.isfinite(v) and v >= 0):
-            raise argparse.ArgumentTypeError(f"{name} must be >= 0 and finite, got {text}")
-        return v
-    return conv
+    return _number(name, lambda v: math.isfinite(v) and v >= 0, ">= 0 and finite")
 
 
 def _fraction(name):
-    def conv(text):
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}")
-        if not (0.0 <= v <= 1.0):
-            raise argparse.ArgumentTypeError(f"{name} must be a chord fraction in [0, 1], got {text}")
-        return v
-    return conv
+    return _number(name, lambda v: 0.0 <= v <= 1.0, "a chord fraction in [0, 1]")
 
 
 def _count(name, lo):

@@ -1,0 +1,39 @@
+"""The ``main()`` shared by the package's nodes: init, spin, clean shutdown on Ctrl-C/SIGTERM."""
+from __future__ import annotations
+
+import os
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+
+def make_executor():
+    """rclpy's EventsExecutor (several times less overhead per message than the default
+    executor at kHz rates), or the SingleThreadedExecutor with ULLT_EXECUTOR=single."""
+    if os.environ.get("ULLT_EXECUTOR", "events") != "single":
+        try:
+            from rclpy.experimental import EventsExecutor
+            return EventsExecutor()
+        except ImportError:                     # pragma: no cover - older rclpy
+            pass
+    return SingleThreadedExecutor()
+
+
+def spin_node(factory, args=None) -> None:
+    """Create the node with ``factory()`` and spin it until shutdown (SIGINT/SIGTERM) or until
+    its ``done`` attribute becomes true; ``destroy_node`` always runs (it finalizes files)."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = factory()
+        executor = make_executor()
+        executor.add_node(node)
+        # spin_once in a loop: it returns on shutdown for every executor type
+        while rclpy.ok() and not getattr(node, "done", False):
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
