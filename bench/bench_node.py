@@ -14,13 +14,15 @@ the default depth 5 is less than one 2 ms burst of the sim at 5 kHz).
 (b) latency: kinematics header stamp (sim node clock = system time) -> probe receipt time
     of the answer, 1 kHz and 5 kHz. Baselines in the same run, each fed by its own sim on
     its own topic: a trivial rclpy relay process (WingKinematics -> std_msgs/Header) spun by
-    rclpy.spin (the executor loads_node uses) and the same relay on the EventsExecutor.
+    rclpy.spin (the default executor) and the same relay on the EventsExecutor (the one
+    loads_node uses).
     The sim sends a sample up to one burst_period (default 2 ms, --burst) after its stamp,
     which is in every path's figure.
 """
 from __future__ import annotations
 
 import argparse
+import os
 import struct
 import sys
 import tempfile
@@ -67,27 +69,6 @@ try:
     else:
         rclpy.spin(node)
 except (KeyboardInterrupt, ExternalShutdownException):
-    pass
-finally:
-    node.destroy_node()
-    rclpy.try_shutdown()
-"""
-
-
-# loads_node's own class spun by the EventsExecutor (what-if; ullt_ros is not changed)
-NODE_EVENTS = r"""
-import sys
-import rclpy
-from rclpy.experimental import EventsExecutor
-from ullt_ros.loads_node import LoadsNode
-rclpy.init(args=sys.argv)
-node = LoadsNode()
-ex = EventsExecutor()
-ex.add_node(node)
-try:
-    while rclpy.ok():
-        ex.spin_once(timeout_sec=0.1)
-except KeyboardInterrupt:
     pass
 finally:
     node.destroy_node()
@@ -219,13 +200,12 @@ def main():
     ap.add_argument("--depth", type=int, default=1000, help="kinematics QoS history depth")
     ap.add_argument("--burst", type=float, default=0.0,
                     help="sim burst_period [s] in (b) (0: the sim's default, 2 ms)")
-    ap.add_argument("--node-executor", default="spin", choices=("spin", "events"),
-                    help="spin: the loads_node console script (rclpy.spin); events: the same "
-                         "LoadsNode on rclpy's EventsExecutor (what-if)")
     args = ap.parse_args()
     b = Bench(args)
+    executor = "SingleThreadedExecutor" if os.environ.get("ULLT_EXECUTOR") == "single" \
+        else "EventsExecutor"
     print(f"loads_node end-to-end bench: domain {b.domain}, {args.mode} mode, node executor "
-          f"{'rclpy.spin' if args.node_executor == 'spin' else 'EventsExecutor'}, reliable "
+          f"{executor} (ULLT_EXECUTOR=single: the default one), reliable "
           f"kinematics QoS depth {args.depth}, probe on the {b.executor_name}, "
           f"logs in {b.log_dir}")
     print(f"issue targets: {TARGET_RATE:g} samples/s sustained without loss, "
@@ -234,10 +214,6 @@ def main():
         node = H.start_loads_node("loads_node", b.env, b.log_dir, "-p", "default_speed:=1.0",
                                   "-p", f"estimator_mode:={args.mode}",
                                   "-p", "diagnostics_period:=0.5", depth=args.depth)
-        if args.node_executor == "events":
-            node.stop()
-            node = H.RosProcess("loads_node", [sys.executable, "-c", NODE_EVENTS,
-                                               *node.argv[1:]], b.env, b.log_dir)
         b.procs.append(node)
         if not b.spin_until(lambda: b.diag is not None
                             and b.probe.count_publishers("/loads_node/loads") > 0, 30):
