@@ -142,6 +142,7 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
     lev = np.zeros(n, bool)
     status = np.zeros(n, np.int32)
     q = np.full((n, 3), np.nan)
+    speed = np.full(n, np.nan)
     rejected = {}
     t0 = None
     used = 0
@@ -166,6 +167,7 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
         lesp[j] = e.lesp
         lev[j] = e.lev_warning
         status[j] = int(e.status)
+        speed[j] = e.speed
         q[j] = (sample["heave"] / est.cbar, sample["pitch"], sample["flap"])
         if writer is not None:
             writer.write(loads_topic, loads_bytes(msg.header.stamp, msg.header.frame_id, e, est),
@@ -186,7 +188,8 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
         rr.close()
     sl = slice(0, used)
     result = dict(t=t_arr[sl], CL=CL[sl], CM=CM[sl], lift=lift[sl], moment=mom[sl],
-                  lesp=lesp[sl], lev=lev[sl], status=status[sl], q=q[sl], rejected=rejected,
+                  lesp=lesp[sl], lev=lev[sl], status=status[sl], q=q[sl], speed=speed[sl],
+                  rejected=rejected,
                   input_messages=n, source="JointState" if use_js else "WingKinematics",
                   model_build_seconds=build_seconds, loop_seconds=loop_seconds,
                   bag_error=writer.error if writer is not None else "")
@@ -228,7 +231,7 @@ def summarize(res: dict, est: LoadEstimator) -> dict:
         ts = t[sel] - a
         ref = _first_harmonic(ts, x[sel], omega)
         row = {"t_start": float(a), "t_end": float(b), "frequency_hz": 1.0 / (b - a),
-               "k": omega * est.cbar / (2 * est.config.speed)}
+               "k": omega * est.cbar / (2 * float(np.mean(res["speed"][sel])))}
         for name in ("CL", "CM"):
             z = _first_harmonic(ts, res[name][sel], omega)
             row[f"{name}_amplitude"] = abs(z)
@@ -259,9 +262,12 @@ def format_summary(s: dict) -> str:
     if s["rejected"]:
         lines.append("  rejected: " + ", ".join(f"{k} {v}" for k, v in s["rejected"].items()))
     if s["cycles"]:
+        lines.append(f"  times from the first sample (stamp {s['t_start']:.3f} s); phases relative "
+                     f"to the dominant kinematic channel")
         lines.append("  cycle   t_start [s]   f [Hz]      k     |C_L|  ph_L[deg]   |C_M|  ph_M[deg]")
         for i, c in enumerate(s["cycles"]):
-            lines.append(f"  {i:5d} {c['t_start']:13.3f} {c['frequency_hz']:8.4f} {c['k']:6.3f} "
+            lines.append(f"  {i:5d} {c['t_start'] - s['t_start']:13.3f} {c['frequency_hz']:8.4f} "
+                         f"{c['k']:6.3f} "
                          f"{c['CL_amplitude']:9.4f} {c['CL_phase_deg']:9.2f} "
                          f"{c['CM_amplitude']:7.4f} {c['CM_phase_deg']:9.2f}")
     else:
@@ -278,7 +284,8 @@ def format_summary(s: dict) -> str:
     if s["lev_intervals"]:
         lines.append(f"  LEV warning in {len(s['lev_intervals'])} intervals:")
         for iv in s["lev_intervals"][:20]:
-            lines.append(f"    {iv['t_start']:.3f} .. {iv['t_end']:.3f} s ({iv['samples']} samples)")
+            lines.append(f"    {iv['t_start'] - s['t_start']:.3f} .. {iv['t_end'] - s['t_start']:.3f} s "
+                         f"({iv['samples']} samples)")
         if len(s["lev_intervals"]) > 20:
             lines.append(f"    ... {len(s['lev_intervals']) - 20} more")
     else:
