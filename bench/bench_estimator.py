@@ -94,7 +94,7 @@ def main():
     print(f"  StateSpaceModel.fit ({cfg_s.n_lags} lags)          {1e3 * t_fit:8.1f} ms")
     print(f"  fit_error (all outputs)                {model.fit_error:.3e}")
     print(f"  fit_error_CL                           {model.fit_error_CL:.3e}")
-    print(f"  lag poles beta (reduced time)          "
+    print("  lag poles beta (reduced time)          "
           + " ".join(f"{b:.3g}" for b in model.beta))
     print()
     print(f"per-sample cost, best of {REPEATS} runs of {N_TIMED} samples "

@@ -147,7 +147,7 @@ class LoadsNode(Node):
         try:
             return RerunLog(mode, path=self._values["rerun_path"],
                             address=self._values["rerun_address"],
-                            rate=self._values["rerun_rate"])
+                            rate=self._values["rerun_rate"], threaded=True)
         except Exception as exc:           # a viewer that cannot start must not stop the node
             self.get_logger().error(f"Rerun {mode} failed: {exc}; continuing without it")
             return None
@@ -390,6 +390,9 @@ class LoadsNode(Node):
         }
         if est is not None and est.model is not None:
             kv["state_space_fit_error"] = f"{est.model.fit_error:.3g}"
+        if self.rerun is not None:
+            kv["rerun_frames"] = str(self.rerun.count)
+            kv["rerun_dropped_frames"] = str(self.rerun.dropped)
         if self.recorder is not None:
             kv["recording"] = self.recorder.error or str(self.recorder.path)
             kv["recorded_messages"] = str(self.recorder.message_count)

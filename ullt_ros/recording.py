@@ -166,6 +166,11 @@ class BagWriter:
     def message_count(self) -> int:
         return self._count
 
+    @property
+    def dropped(self) -> int:
+        """Messages not recorded (after an error, after close, or to an undeclared topic)."""
+        return self._dropped
+
     def add_topic(self, name: str, type_name: str, qos: dict | None = None) -> None:
         """Declare a topic before writing to it (its schema is looked up now)."""
         if name in self.topics:
@@ -181,7 +186,7 @@ class BagWriter:
 
     def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None):
         """Queue one serialized (CDR) message; never blocks on I/O."""
-        if self.error or self._closed:
+        if self.error or self._closed or topic not in self.topics:
             self._dropped += 1
             return
         self._q.put(("msg", topic, data, log_time_ns,
@@ -219,9 +224,11 @@ class BagWriter:
                     continue
                 kind = item[0]
                 if kind == "close":
-                    if not self.error:
-                        self._finish()
-                    self._file.close()
+                    try:
+                        if not self.error:
+                            self._finish()
+                    finally:
+                        self._file.close()
                     return
                 if self.error:
                     continue
@@ -245,8 +252,8 @@ class BagWriter:
                     self._start_ns = log_ns if self._start_ns is None else min(self._start_ns,
                                                                                log_ns)
                     self._end_ns = log_ns if self._end_ns is None else max(self._end_ns, log_ns)
-            except OSError as exc:
-                self._fail(f"recording stopped: {exc}")
+            except Exception as exc:           # I/O error (full disk) or anything else:
+                self._fail(f"recording stopped: {type(exc).__name__}: {exc}")  # report, go on
 
     def _metadata_yaml(self) -> str:
         start = self._start_ns or 0

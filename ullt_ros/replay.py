@@ -73,6 +73,7 @@ def read_bag(path, topics=None):
         schemas, channels = {}, {}
         n_before = len(records)
         try:
+            size = f.stat().st_size
             with open(f, "rb") as stream:
                 for rec in StreamReader(stream, validate_crcs=True).records:
                     if isinstance(rec, Schema):
@@ -85,9 +86,13 @@ def read_bag(path, topics=None):
                         if decode is None or (topics and topic not in topics):
                             continue
                         records.append((topic, type_name, rec.log_time, decode(rec.data)))
+                end = stream.tell()
+            if end < size:
+                problems.append(f"{f}: {size - end} bytes of unexpected data after the end of "
+                                f"the MCAP (offset {end}); they were not read")
         except Exception as exc:  # truncated chunk, bad CRC, garbage: keep what was read
             problems.append(f"{f}: read stopped after {len(records) - n_before} messages: "
-                            f"{type(exc).__name__}: {exc or 'truncated or corrupt file'}")
+                            f"{type(exc).__name__}: {str(exc) or 'truncated or corrupt file'}")
     return records, problems
 
 
@@ -133,7 +138,8 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
         if rrd:
             rr = RerunLog("save", path=str(Path(out_dir) / "replay.rrd"),
                           rate=float(values.get("rerun_rate", 10.0)),
-                          stations=est.table.stations, application_id="ullt_replay")
+                          stations=est.table.stations, application_id="ullt_replay",
+                          threaded=True, drop_when_busy=False)
     n = len(kin)
     n_st = est.n_st
     t_arr = np.full(n, np.nan)

@@ -3,11 +3,15 @@ series of C_L, C_M, lift, moment, peak |LESP| against LESP_crit and the LEV warn
 
 ``RerunLog(mode=...)``: ``off``, ``spawn`` (start a viewer), ``connect`` (gRPC ``address``),
 ``save`` (an .rrd ``path``). Logging is decimated to ``rate`` Hz of sample time, so a fast
-input stream costs a few calls every 1/rate seconds.
+input stream costs a few calls every 1/rate seconds; with ``threaded`` the frames are built and
+sent on a background thread (live: a frame arriving while four are queued is dropped and
+counted; ``drop_when_busy=False`` waits instead).
 """
 from __future__ import annotations
 
 import math
+import queue
+import threading
 import uuid
 
 import numpy as np
@@ -48,7 +52,8 @@ class RerunLog:
     """One Rerun recording stream (not the global one), configured by ``mode``."""
 
     def __init__(self, mode: str = "off", *, path: str = "", address: str = "",
-                 rate: float = 10.0, stations=None, application_id: str = "ullt_ros"):
+                 rate: float = 10.0, stations=None, application_id: str = "ullt_ros",
+                 threaded: bool = False, drop_when_busy: bool = True):
         if mode not in MODES:
             raise ValueError(f"rerun mode must be one of {', '.join(MODES)}")
         self.mode = mode
@@ -56,7 +61,10 @@ class RerunLog:
         self._last = -math.inf
         self.stations = None if stations is None else np.asarray(stations, dtype=float)
         self.count = 0
+        self.dropped = 0
         self.rec = None
+        self._queue = None
+        self._drop = drop_when_busy
         if mode == "off":
             return
         import rerun as rr
@@ -72,6 +80,10 @@ class RerunLog:
         else:
             self.rec.connect_grpc(address or None, default_blueprint=bp)
         self._static()
+        if threaded:                  # frames are built and sent off the caller's thread
+            self._queue = queue.Queue(maxsize=4)
+            self._worker = threading.Thread(target=self._drain, name="ullt_rerun", daemon=True)
+            self._worker.start()
 
     def _static(self) -> None:
         rr, rec = self._rr, self.rec
@@ -87,18 +99,43 @@ class RerunLog:
 
     def log(self, t: float, *, CL, CM, lift, moment, cl, cm, lesp, lev_flags, lev_warning,
             lesp_critical, stations=None) -> None:
-        """Log one estimate at stamp t [s] if due (call ``due`` first to skip the work)."""
+        """Log one estimate at stamp t [s] if due (call ``due`` first to skip the work).
+
+        Threaded: the frame is queued (a full queue drops it and counts it in ``dropped``)."""
         if not self.due(t):
             return
         self._last = t
+        frame = dict(CL=CL, CM=CM, lift=lift, moment=moment, cl=np.array(cl), cm=np.array(cm),
+                     lesp=np.array(lesp, dtype=float), lev_flags=np.array(lev_flags, dtype=bool),
+                     lev_warning=lev_warning, lesp_critical=lesp_critical,
+                     stations=self.stations if stations is None else np.asarray(stations))
+        if self._queue is None:
+            self._send(t, **frame)
+            return
+        if not self._drop:
+            self._queue.put((t, frame))          # replay: every frame, waiting if need be
+            return
+        try:
+            self._queue.put_nowait((t, frame))
+        except queue.Full:
+            self.dropped += 1
+
+    def _drain(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            self._send(item[0], **item[1])
+
+    def _send(self, t, *, CL, CM, lift, moment, cl, cm, lesp, lev_flags, lev_warning,
+              lesp_critical, stations) -> None:
         rr, rec = self._rr, self.rec
-        st = self.stations if stations is None else np.asarray(stations, dtype=float)
+        st = stations
         rec.set_time("stamp", timestamp=t)
         rec.set_time("sample", sequence=self.count)
         self.count += 1
-        lesp = np.asarray(lesp, dtype=float)
         if np.all(np.isfinite(lesp)):
-            flags = np.asarray(lev_flags, dtype=bool)
+            flags = lev_flags
             width = 0.8 * 2.0 / max(len(st), 1)
             rec.log("spanwise/cl", rr.BarChart(np.asarray(cl), abscissa=st, widths=width,
                                                color=_BLUE))
@@ -119,6 +156,9 @@ class RerunLog:
     def close(self) -> None:
         """Flush and close the stream (finalizes an .rrd)."""
         if self.rec is not None:
+            if self._queue is not None:
+                self._queue.put(None)
+                self._worker.join(timeout=30)
             try:
                 self.rec.flush()
             finally:

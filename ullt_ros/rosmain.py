@@ -30,7 +30,12 @@ def spin_node(factory, args=None) -> None:
         executor.add_node(node)
         # spin_once in a loop: it returns on shutdown for every executor type
         while rclpy.ok() and not getattr(node, "done", False):
-            executor.spin_once(timeout_sec=0.1)
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except Exception:
+                if rclpy.ok():
+                    raise
+                break             # SIGTERM/SIGINT shut the context down inside a callback
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -1,0 +1,262 @@
+"""Benchmark of the replay loop and of the cost of recording + Rerun in loads_node
+(prints figures, asserts nothing).
+
+Run: .venv/bin/python bench/bench_replay.py [--samples 60000] [--seconds 5] [--skip-node]
+
+(a) replay: a synthetic bag (BagWriter) of --samples WingKinematics at 1 kHz, heave
+    h0* = 0.5 at k = 0.4 on the paper wing (rectangular AR 3, chord 0.1 m, U = 0.1 m/s),
+    each sample rclpy-serialized once at build time (not timed). Timed: ``read_bag`` (raw
+    read + decode, the same-run baseline) and ``replay.replay`` loop throughput
+    (res['loop_seconds'], model build excluded) per mode with outputs off / loads bag /
+    loads bag + .rrd. Target: >= 50,000 samples/s in state_space.
+(b) node: kinematics_sim -> loads_node -> probe (this process) at 1000 and 2000 samples/s,
+    reliable QoS (depth 1000) on both sides of the kinematics link, with record + Rerun save
+    off vs on, --seconds each after a lead-in while DDS matches. "sent" is the stamp window
+    the probe saw ((last - first) x rate + 1), "rx" the WingLoads that reached the probe;
+    latency p50 / p99 are the node's own /diagnostics figures (callback entry -> publish).
+    Also at 1000/s: the bag alone and Rerun alone. Target: recording + Rerun <= 10 % slower.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import random
+import signal
+import struct
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "test"))
+
+import test_recording as T  # noqa: E402  (process helpers of the recording tests)
+
+K, H0_STAR, SPEED, CHORD = 0.4, 0.5, 0.1, 0.1
+TARGET_REPLAY = 50_000.0
+LEAD_IN = 3.0
+RUNS = [(1000.0, "off"), (1000.0, "bag+rrd"), (1000.0, "bag"), (1000.0, "rrd"),
+        (2000.0, "off"), (2000.0, "bag+rrd")]
+
+
+# ------------------------------------------------------------------------------------------
+# (a) replay
+# ------------------------------------------------------------------------------------------
+def build_bag(path: Path, n: int, rate: float = 1000.0) -> float:
+    from builtin_interfaces.msg import Time
+    from rclpy.serialization import serialize_message
+    from ullt_msgs.msg import WingKinematics
+    from ullt_ros.kinematics import Kinematics, reduced_to_hz
+    from ullt_ros.recording import BagWriter
+
+    t_start = time.perf_counter()
+    kin = Kinematics.sinusoid(reduced_to_hz(K, SPEED, CHORD), heave=H0_STAR * CHORD)
+    w = BagWriter(str(path))
+    w.add_topic("/loads_node/kinematics", "ullt_msgs/msg/WingKinematics")
+    t0 = 1_700_000_000 * 10**9
+    m = WingKinematics()
+    m.header.frame_id = "wing"
+    m.freestream_speed = SPEED
+    m.pitch_pivot = math.nan
+    for i in range(n):
+        ns = t0 + int(round(i * 1e9 / rate))
+        q, qd, qdd = kin.sample(i / rate)
+        m.header.stamp = Time(sec=ns // 10**9, nanosec=ns % 10**9)
+        m.heave, m.pitch, m.flap = q
+        m.heave_rate, m.pitch_rate, m.flap_rate = qd
+        m.heave_accel, m.pitch_accel, m.flap_accel = qdd
+        w.write("/loads_node/kinematics", serialize_message(m), ns)
+    w.close(timeout=120)
+    if not w.ok:
+        raise RuntimeError(w.error)
+    return time.perf_counter() - t_start
+
+
+def bench_replay(n: int) -> None:
+    from ullt_ros import params as P
+    from ullt_ros.replay import read_bag, replay
+
+    with tempfile.TemporaryDirectory(prefix="bench_replay_") as tmp:
+        tmp = Path(tmp)
+        bag = tmp / "bag"
+        build = build_bag(bag, n)
+        size = sum(f.stat().st_size for f in bag.iterdir())
+        print(f"(a) replay: {n} WingKinematics at 1 kHz, paper wing, heave h0* {H0_STAR} at "
+              f"k {K}; bag built in {build:.1f} s ({size / 1e6:.2f} MB)")
+        t = time.perf_counter()
+        records, problems = read_bag(bag)
+        read_s = time.perf_counter() - t
+        assert not problems and len(records) == n
+        print(f"    read_bag (StreamReader + decode_kinematics): {n / read_s:10.0f} messages/s "
+              f"({read_s:.2f} s)   <- same-run baseline")
+        print(f"    {'mode':12s} {'outputs':14s} {'samples/s':>10s} {'loop [s]':>9s} "
+              f"{'build [s]':>9s}  valid   vs target {TARGET_REPLAY:,.0f}/s")
+        for mode in ("state_space", "harmonic"):
+            values = dict(P.defaults(), estimator_mode=mode)
+            for label, kw in (("off", dict(out_dir=None)),
+                              ("loads bag", dict(out_dir=tmp / f"o_{mode}_b", rrd=False)),
+                              ("bag + rrd", dict(out_dir=tmp / f"o_{mode}_br", rrd=True))):
+                res, est = replay(records, values, **kw)
+                loop = res["loop_seconds"]
+                rate = res["t"].size / loop
+                note = "" if mode != "state_space" else \
+                    ("ok" if rate >= TARGET_REPLAY else "BELOW TARGET")
+                print(f"    {mode:12s} {label:14s} {rate:10.0f} {loop:9.2f} "
+                      f"{res['model_build_seconds']:9.2f}  {int((res['status'] == 0).sum()):6d}"
+                      f"   {note}")
+                if res["bag_error"]:
+                    print(f"      bag error: {res['bag_error']}")
+
+
+# ------------------------------------------------------------------------------------------
+# (b) the node with recording + Rerun on / off
+# ------------------------------------------------------------------------------------------
+def node_run(rate: float, seconds: float, config: str, base: Path, env: dict, ctx) -> dict:
+    """config: off | bag | rrd | bag+rrd"""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.serialization import deserialize_message
+    from ullt_msgs.msg import WingLoads
+    import rclpy
+
+    try:
+        from rclpy.experimental import EventsExecutor
+        ex = EventsExecutor(context=ctx)
+    except Exception:                        # pragma: no cover
+        from rclpy.executors import SingleThreadedExecutor
+        ex = SingleThreadedExecutor(context=ctx)
+    tag = f"{config.replace('+', '_')}_{int(rate)}"
+    node = rclpy.create_node(f"bench_probe_{tag}", context=ctx)
+    ex.add_node(node)
+    qos = QoSProfile(depth=T.DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+    stamps = []
+    head = struct.Struct("<iI")
+    sub = node.create_subscription(WingLoads, "/loads_node/loads",
+                                   lambda d: stamps.append(head.unpack_from(d, 4)), qos,
+                                   raw=True)
+    diag = {}
+
+    def on_diag(d):
+        for st in deserialize_message(d, DiagnosticArray).status:
+            if st.name.startswith("loads_node:"):
+                diag.update({kv.key: kv.value for kv in st.values})
+                diag["_t"] = time.monotonic()
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, qos, raw=True)
+    extra = []
+    if "bag" in config:
+        extra += ["-p", "record:=true", "-p", f"record_path:={base / ('bag_' + tag)}"]
+    if "rrd" in config:
+        extra += ["-p", "rerun_mode:=save", "-p", f"rerun_path:={base / (tag + '.rrd')}"]
+    procs = []
+    out = dict(tag=tag, rate=rate, config=config)
+    try:
+        n = T.Proc(f"node_{tag}", T.node_argv("loads_node", *extra), env, base)
+        procs.append(n)
+        if not n.wait_log("ready:", 60):
+            out["error"] = "node did not start: " + n.log()[-500:]
+            return out
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and sub.get_publisher_count() < 1:
+            ex.spin_once(timeout_sec=0.05)
+        s = T.Proc(f"sim_{tag}", T.sim_argv(rate=rate), env, base)
+        procs.append(s)
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and not stamps:
+            ex.spin_once(timeout_sec=0.05)
+        end_lead = time.monotonic() + LEAD_IN
+        while time.monotonic() < end_lead:
+            ex.spin_once(timeout_sec=0.05)
+        stamps.clear()
+        diag.clear()
+        w0 = time.time()
+        t_end = time.monotonic() + seconds
+        while time.monotonic() < t_end:
+            ex.spin_once(timeout_sec=0.05)
+        got = list(stamps)
+        w1 = time.time()
+        # the diagnostics published during the window (period 1 s)
+        deadline = time.monotonic() + 2.0
+        while time.monotonic() < deadline and "_t" not in diag:
+            ex.spin_once(timeout_sec=0.05)
+        d = dict(diag)
+        if len(got) > 1:
+            ns = np.array([a * 10**9 + b for a, b in got], dtype=np.int64)
+            span = int(round((ns.max() - ns.min()) * 1e-9 * rate)) + 1
+            sent = rate * (w1 - w0)              # the sim's schedule is exact
+            out.update(rx=len(got), sent=sent, ratio=len(got) / sent, lost=span - len(got),
+                       lag_ms=(w1 - ns.max() * 1e-9) * 1e3)
+        out.update(p50=float(d.get("latency_p50_ms", "nan")),
+                   p99=float(d.get("latency_p99_ms", "nan")),
+                   input_rate=float(d.get("input_rate_hz", "nan")),
+                   recorded=d.get("recorded_messages", "-"))
+    finally:
+        for p in reversed(procs):
+            p.stop(signal.SIGINT if p.name.startswith("sim") else signal.SIGTERM, timeout=20)
+        node.destroy_node()
+        ex.shutdown()
+    return out
+
+
+def bench_node(seconds: float) -> None:
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.signals import SignalHandlerOptions
+
+    domain = random.SystemRandom().randint(1, 100)
+    env = T.ros_env(domain)
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+    print(f"\n(b) node: kinematics_sim -> loads_node (paper config, harmonic, U 1 m/s) -> probe, "
+          f"reliable depth {T.DEPTH}, {seconds:g} s windows after {LEAD_IN:g} s lead-in, "
+          f"domain {domain}")
+    rows = []
+    try:
+        with tempfile.TemporaryDirectory(prefix="bench_node_rec_") as tmp:
+            for rate, config in RUNS:
+                r = node_run(rate, seconds, config, Path(tmp), env, ctx)
+                rows.append(r)
+                if "error" in r:
+                    print(f"    {r['tag']}: {r['error']}")
+    finally:
+        rclpy.try_shutdown(context=ctx)
+    print(f"    {'rate':>6s} {'outputs':>7s} {'rx / sent':>15s} {'rx/sent':>7s} {'lost':>5s} "
+          f"{'lag ms':>7s} {'node Hz':>8s} {'p50 ms':>7s} {'p99 ms':>7s}")
+    for r in rows:
+        if "rx" not in r:
+            continue
+        print(f"    {r['rate']:6.0f} {r['config']:>7s} "
+              f"{r['rx']:>7d}/{r['sent']:<7.0f} {r['ratio']:7.4f} {r['lost']:5d} "
+              f"{r['lag_ms']:7.1f} {r['input_rate']:8.1f} {r['p50']:7.3f} {r['p99']:7.3f}")
+    print("    (rx/sent: WingLoads received in the window / samples the sim sent in it; lost: "
+          "gaps in the stamps received; lag: window end - newest stamp received)")
+    base = {r["rate"]: r for r in rows if r["config"] == "off" and "rx" in r}
+    for r in rows:
+        a = base.get(r["rate"])
+        if r["config"] == "off" or a is None or "rx" not in r:
+            continue
+        print(f"    {r['rate']:.0f}/s, {r['config']:7s} vs off: throughput "
+              f"{100 * (r['ratio'] / a['ratio'] - 1):+.1f} %, p50 "
+              f"{100 * (r['p50'] / a['p50'] - 1):+.1f} %, p99 "
+              f"{100 * (r['p99'] / a['p99'] - 1):+.1f} %  (target: <= 10 % slower)")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--samples", type=int, default=60_000)
+    ap.add_argument("--seconds", type=float, default=5.0)
+    ap.add_argument("--skip-node", action="store_true")
+    ap.add_argument("--skip-replay", action="store_true")
+    args = ap.parse_args()
+    print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())} "
+          f"({os.cpu_count()} cores)")
+    if not args.skip_replay:
+        bench_replay(args.samples)
+    if not args.skip_node:
+        bench_node(args.seconds)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,167 @@
+"""The fast CDR codecs (``ullt_ros.cdr``) against rclpy's own (de)serialization."""
+from __future__ import annotations
+
+import inspect
+import math
+import struct
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
+from ullt_msgs.msg import WingKinematics, WingLoads  # noqa: E402
+
+from ullt_ros.cdr import decode_kinematics, encode_loads  # noqa: E402
+
+KIN = ("freestream_speed", "heave", "pitch", "flap", "heave_rate", "pitch_rate", "flap_rate",
+       "heave_accel", "pitch_accel", "flap_accel", "pitch_pivot")
+SPECIAL = [math.nan, math.inf, -math.inf, 0.0, -0.0, 5e-324, -5e-324, 2.2250738585072014e-308,
+           1.7976931348623157e308, -1.7976931348623157e308, 1.0, -1.0, 1e-300]
+FRAMES = ["", "w", "wing", "ab", "abc", "abcd", "abcde", "abcdef", "abcdefg", "abcdefgh",
+          "x" * 1000, "x" * 65537, "Flügel", "翼", "🚀 wing 翼", "a\u00e9\u4e2d\U0001f600b",
+          "tab\tnew\nline"]
+
+
+def bits(x: float) -> bytes:
+    return struct.pack("<d", x)
+
+
+def _rand_float(rng):
+    r = rng.random()
+    if r < 0.25:
+        return SPECIAL[rng.integers(len(SPECIAL))]
+    if r < 0.5:
+        return float(rng.standard_normal())
+    return float(rng.standard_normal() * 10.0 ** rng.integers(-300, 300))
+
+
+def _rand_text(rng):
+    if rng.random() < 0.5:
+        return FRAMES[rng.integers(len(FRAMES))]
+    n = int(rng.integers(0, 40))
+    alphabet = "abcXYZ_/-09 äöü翼🚀"
+    return "".join(alphabet[i] for i in rng.integers(0, len(alphabet), n))
+
+
+def _rand_stamp(rng):
+    sec = int(rng.choice([0, -1, 2**31 - 1, -2**31, int(rng.integers(-2**31, 2**31))]))
+    nanosec = int(rng.choice([0, 999_999_999, 2**32 - 1, int(rng.integers(0, 2**32))]))
+    return sec, nanosec
+
+
+def test_field_lists_match_the_msg_files():
+    assert tuple(WingKinematics.get_fields_and_field_types()) == ("header",) + KIN
+    loads_fields = list(WingLoads.get_fields_and_field_types())
+    params = [p for p in inspect.signature(encode_loads).parameters][3:]
+    assert loads_fields == ["header"] + params
+
+
+def test_decode_kinematics_random():
+    rng = np.random.default_rng(20240611)
+    cases = 0
+    for i in range(600):
+        m = WingKinematics()
+        sec, nanosec = _rand_stamp(rng)
+        m.header.stamp.sec, m.header.stamp.nanosec = sec, nanosec
+        m.header.frame_id = FRAMES[i % len(FRAMES)] if i < 3 * len(FRAMES) else _rand_text(rng)
+        vals = [_rand_float(rng) for _ in KIN]
+        for name, v in zip(KIN, vals):
+            setattr(m, name, v)
+        data = bytes(serialize_message(m))
+        k = decode_kinematics(data)
+        assert (k.header.stamp.sec, k.header.stamp.nanosec) == (sec, nanosec)
+        assert k.header.frame_id == m.header.frame_id
+        for name, v in zip(KIN, vals):
+            assert bits(getattr(k, name)) == bits(v), (name, v, getattr(k, name))
+        cases += 1
+    assert cases == 600
+
+
+def test_decode_kinematics_accepts_bytearray():
+    m = WingKinematics()
+    m.header.frame_id = "abc"
+    m.heave = 0.125
+    data = serialize_message(m)
+    for d in (bytes(data), bytearray(data)):
+        assert decode_kinematics(d).heave == 0.125
+
+
+def _rand_loads(rng, n=None):
+    n = int(rng.integers(0, 65)) if n is None else n
+    def arr(m):
+        return [_rand_float(rng) for _ in range(m)]
+    same = rng.random() < 0.7                       # usually one length for all arrays
+    lens = [n] * 4 if same else [int(x) for x in rng.integers(0, 65, 4)]
+    sec, nanosec = _rand_stamp(rng)
+    return dict(
+        sec=sec, nanosec=nanosec, frame_id=_rand_text(rng),
+        lift_coefficient=_rand_float(rng), moment_coefficient=_rand_float(rng),
+        lift=_rand_float(rng), pitching_moment=_rand_float(rng),
+        moment_reference=_rand_float(rng), freestream_speed=_rand_float(rng),
+        reduced_frequency=_rand_float(rng),
+        span_stations=np.array(arr(lens[0])), cl=arr(lens[1]), cm=tuple(arr(lens[2])),
+        lesp=np.array(arr(lens[3])),
+        lesp_amplitude=[] if rng.random() < 0.5 else arr(int(rng.integers(0, 65))),
+        lesp_critical=_rand_float(rng),
+        lev_flags=[bool(b) for b in rng.integers(0, 2, int(rng.integers(0, 65)))],
+        lev_warning=bool(rng.integers(0, 2)), estimator_mode=_rand_text(rng),
+        status=int(rng.choice([0, 1, 16, 31, 65535, int(rng.integers(0, 65536))])),
+        valid=bool(rng.integers(0, 2)))
+
+
+def _check_loads(kw, msg):
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (kw["sec"], kw["nanosec"])
+    assert msg.header.frame_id == kw["frame_id"]
+    for f in ("lift_coefficient", "moment_coefficient", "lift", "pitching_moment",
+              "moment_reference", "freestream_speed", "reduced_frequency", "lesp_critical"):
+        assert bits(getattr(msg, f)) == bits(kw[f]), f
+    for f in ("span_stations", "cl", "cm", "lesp", "lesp_amplitude"):
+        got, want = list(getattr(msg, f)), list(kw[f])
+        assert len(got) == len(want), f
+        assert [bits(x) for x in got] == [bits(float(x)) for x in want], f
+    assert list(msg.lev_flags) == list(kw["lev_flags"])
+    assert msg.lev_warning is kw["lev_warning"]
+    assert msg.estimator_mode == kw["estimator_mode"]
+    assert msg.status == kw["status"]
+    assert msg.valid is kw["valid"]
+
+
+def test_encode_loads_random():
+    rng = np.random.default_rng(7)
+    for i in range(500):
+        kw = _rand_loads(rng, n=i % 65 if i < 130 else None)
+        data = encode_loads(**kw)
+        assert isinstance(data, bytes) and data[:4] == b"\x00\x01\x00\x00"
+        _check_loads(kw, deserialize_message(data, WingLoads))
+
+
+def test_encode_loads_out_of_range_raises():
+    rng = np.random.default_rng(1)
+    kw = _rand_loads(rng, n=4)
+    for bad in (dict(status=65536), dict(status=-1), dict(sec=2**31), dict(nanosec=-1)):
+        with pytest.raises(struct.error):
+            encode_loads(**dict(kw, **bad))
+
+
+def test_decode_kinematics_malformed():
+    m = WingKinematics()
+    m.header.frame_id = "wing_frame"
+    m.heave = 1.5
+    data = bytes(serialize_message(m))
+    for bad in (b"", b"\x00", b"\x00\x01\x00\x00", b"\x00\x00\x00\x00" + data[4:],
+                b"\x01\x00\x00\x00" + data[4:], b"\x00\x03\x00\x00" + data[4:]):
+        with pytest.raises((ValueError, struct.error)):
+            decode_kinematics(bad)
+    for cut in range(len(data)):
+        with pytest.raises((ValueError, struct.error)):
+            decode_kinematics(data[:cut])
+    # a string length pointing past the end
+    huge = data[:12] + struct.pack("<I", 2**32 - 1) + data[16:]
+    with pytest.raises((ValueError, struct.error)):
+        decode_kinematics(huge)
+    # invalid UTF-8 in the frame
+    raw = bytearray(data)
+    raw[16] = 0xFF
+    with pytest.raises(ValueError):
+        decode_kinematics(bytes(raw))

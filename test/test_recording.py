@@ -1,0 +1,712 @@
+"""Recording (rosbag2 MCAP bag folder) and the Rerun .rrd of ``loads_node``, over real DDS.
+
+One live run (``live_run``, shared with test_replay.py) starts three loads_node processes on
+a random ROS_DOMAIN_ID fed by one kinematics_sim (heave h0* = 0.5 at k = 0.4 on the paper
+wing, U = 1 m/s: 1.27 Hz, 200 samples/s, reliable QoS on both sides):
+
+* ``loads_node``: record:=true and rerun_mode:=save, stopped with SIGTERM while the sim runs;
+* ``loads_kill``: record:=true, killed with SIGKILL mid-run;
+* ``loads_bad``: record_path under a regular file (unwritable), stopped with SIGTERM.
+
+An in-process probe (its own rclpy Context) subscribes to their outputs and the kinematics.
+The BagWriter / RerunLog unit tests at the end start no process.
+"""
+from __future__ import annotations
+
+import math
+import os
+import random
+import re
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+PAPER = REPO / "config" / "paper_water_tunnel.yaml"
+RERUN = BIN / "rerun"
+
+# the streamed case: U = 1 m/s so that a cycle lasts 0.785 s
+CHORD, K, U, H0 = 0.1, 0.4, 1.0, 0.05
+FREQ = K * 2 * U / CHORD / (2 * math.pi)
+RATE = 200.0
+DATA_SECONDS = 6.0          # of loads received before the SIGTERM
+KILL_AFTER = 3.5            # seconds of data before the SIGKILL of loads_kill
+DEPTH = 1000                # history depth of the reliable kinematics link
+
+
+# ------------------------------------------------------------------------------------------
+# small process / domain helpers (self-contained: ros_helpers.py is edited elsewhere)
+# ------------------------------------------------------------------------------------------
+def ros_env(domain: int) -> dict:
+    env = dict(os.environ)
+    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               RCUTILS_LOGGING_BUFFERED_STREAM="0", RCUTILS_COLORIZED_OUTPUT="0",
+               PYTHONUNBUFFERED="1")
+    env.pop("ROS_LOCALHOST_ONLY", None)
+    return env
+
+
+class Proc:
+    """A child process with its output in a log file; ``stop`` always reaps it."""
+
+    def __init__(self, name: str, argv, env: dict, log_dir: Path):
+        self.name = name
+        self.log_path = Path(log_dir) / f"{name}.log"
+        self._log = open(self.log_path, "wb")
+        self.proc = subprocess.Popen([str(a) for a in argv], stdout=self._log,
+                                     stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                     env=env, cwd=str(REPO), start_new_session=True)
+        self.pid = self.proc.pid
+        self.returncode = None
+
+    def log(self) -> str:
+        self._log.flush()
+        return self.log_path.read_text(errors="replace")
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def wait_log(self, text: str, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if text in self.log():
+                return True
+            if not self.alive():
+                return text in self.log()
+            time.sleep(0.05)
+        return False
+
+    def send(self, sig) -> None:
+        if self.alive():
+            os.kill(self.pid, sig)
+
+    def wait(self, timeout: float):
+        try:
+            self.returncode = self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            return None
+        return self.returncode
+
+    def stop(self, sig=signal.SIGTERM, timeout: float = 10.0):
+        """Signal, wait, SIGKILL if needed (this process only); returns the exit code."""
+        try:
+            if self.alive():
+                os.kill(self.pid, sig)
+                if self.wait(timeout) is None:
+                    self.proc.kill()
+                    self.proc.wait(timeout=5)
+            self.returncode = self.proc.returncode
+            return self.returncode
+        finally:
+            self._log.close()
+
+
+def reliable(topic: str, side: str) -> list[str]:
+    return ["-p", f"qos_overrides.{topic}.{side}.reliability:=reliable",
+            "-p", f"qos_overrides.{topic}.{side}.depth:={DEPTH}"]
+
+
+def node_argv(name: str, *extra, kin_topic: str = "/loads_node/kinematics", params=PAPER):
+    args = ["--params-file", str(params)] if params else []
+    if name != "loads_node":
+        args += ["-r", f"__node:={name}"]
+        if kin_topic != f"/{name}/kinematics":
+            args += ["-r", f"/{name}/kinematics:={kin_topic}"]
+    args += reliable(kin_topic, "subscription")
+    return [BIN / "loads_node", "--ros-args", *args, "-p", f"default_speed:={U}", *extra]
+
+
+def sim_argv(*extra, rate=RATE):
+    return [BIN / "kinematics_sim", "--ros-args", "-p", "motion:=heave",
+            "-p", f"reduced_frequency:={K}", "-p", f"chord:={CHORD}", "-p", f"speed:={U}",
+            "-p", f"heave_amplitude:={H0}", "-p", f"rate:={rate}",
+            *reliable("/loads_node/kinematics", "publisher"), *extra]
+
+
+def stamp_ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def rerun_cli(*args, timeout=60):
+    return subprocess.run([str(RERUN), *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def fields_equal(a, b, names) -> list[str]:
+    """Names of the fields that differ (NaN == NaN; sequences element-wise)."""
+    bad = []
+    for n in names:
+        x, y = getattr(a, n), getattr(b, n)
+        if isinstance(x, (bool, str)):
+            same = x == y
+        elif isinstance(x, (float, int)):
+            same = (x == y) or (isinstance(x, float) and math.isnan(x) and math.isnan(y))
+        else:
+            xa, ya = np.asarray(list(x)), np.asarray(list(y))
+            same = xa.shape == ya.shape and bool(np.all((xa == ya) | (
+                np.isnan(xa.astype(float)) & np.isnan(ya.astype(float)))))
+        if not same:
+            bad.append(n)
+    return bad
+
+
+LOADS_FIELDS = ("lift_coefficient", "moment_coefficient", "lift", "pitching_moment",
+                "moment_reference", "freestream_speed", "reduced_frequency", "span_stations",
+                "cl", "cm", "lesp", "lesp_amplitude", "lesp_critical", "lev_flags",
+                "lev_warning", "estimator_mode", "status", "valid")
+KIN_FIELDS = ("freestream_speed", "heave", "pitch", "flap", "heave_rate", "pitch_rate",
+              "flap_rate", "heave_accel", "pitch_accel", "flap_accel", "pitch_pivot")
+
+
+# ------------------------------------------------------------------------------------------
+# the shared live run
+# ------------------------------------------------------------------------------------------
+@dataclass
+class LiveRun:
+    base: Path
+    domain: int
+    bag: Path                      # loads_node (SIGTERM)
+    rrd: Path
+    kill_bag: Path                 # loads_kill (SIGKILL)
+    bad_path: Path                 # loads_bad (unwritable)
+    rc: dict = field(default_factory=dict)
+    logs: dict = field(default_factory=dict)
+    sim_alive_at_sigterm: bool = False
+    probe: dict = field(default_factory=dict)        # topic -> [raw bytes]
+    diag: dict = field(default_factory=dict)         # node name -> (level, {key: value})
+    kill_last_kin_ns: int = 0      # newest kinematics stamp the probe had at the SIGKILL
+    error: str = ""
+
+
+_CACHE: dict = {}
+
+
+def live_run(tmp_path_factory) -> LiveRun:
+    """The live run, done once per session (test_replay.py uses the same bag)."""
+    if "run" not in _CACHE:
+        try:
+            _CACHE["run"] = _do_live_run(tmp_path_factory.mktemp("live"))
+        except Exception as exc:       # do not retry in every module
+            _CACHE["run"] = exc
+    run = _CACHE["run"]
+    if isinstance(run, Exception):
+        raise run
+    if run.error:
+        pytest.fail(run.error)
+    return run
+
+
+def _do_live_run(base: Path) -> LiveRun:
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.serialization import deserialize_message
+    from rclpy.signals import SignalHandlerOptions
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import WrenchStamped
+    from std_msgs.msg import Bool
+    from ullt_msgs.msg import WingKinematics, WingLoads
+
+    domain = random.SystemRandom().randint(1, 100)
+    env = ros_env(domain)
+    (base / "afile").write_text("a regular file, not a folder\n")
+    run = LiveRun(base=base, domain=domain, bag=base / "bag", rrd=base / "live.rrd",
+                  kill_bag=base / "kill_bag", bad_path=base / "afile" / "bag")
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+    procs = {}
+    try:
+        probe = rclpy.create_node(f"rec_probe_{os.getpid()}", context=ctx)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(probe)
+        qos = QoSProfile(depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+        topics = {"/loads_node/loads": WingLoads, "/loads_node/wrench": WrenchStamped,
+                  "/loads_node/lev_warning": Bool, "/loads_node/kinematics": WingKinematics,
+                  "/loads_bad/loads": WingLoads}
+        subs = {}
+        for name, typ in topics.items():
+            run.probe[name] = []
+            subs[name] = probe.create_subscription(
+                typ, name, lambda data, n=name: run.probe[n].append(data), qos, raw=True)
+
+        def on_diag(data):
+            arr = deserialize_message(data, DiagnosticArray)
+            for st in arr.status:
+                level = st.level if isinstance(st.level, int) else int.from_bytes(st.level,
+                                                                                  "little")
+                run.diag[st.name.split(":")[0]] = (level, {kv.key: kv.value for kv in st.values},
+                                                   st.message)
+        probe.create_subscription(DiagnosticArray, "/diagnostics", on_diag, qos, raw=True)
+
+        def spin_until(pred, timeout):
+            deadline = time.monotonic() + timeout
+            while time.monotonic() < deadline and not pred():
+                ex.spin_once(timeout_sec=0.01)
+            return pred()
+
+        def spin_for(seconds):
+            deadline = time.monotonic() + seconds
+            while time.monotonic() < deadline:
+                ex.spin_once(timeout_sec=0.01)
+
+        procs["node"] = Proc("loads_node", node_argv(
+            "loads_node", "-p", "record:=true", "-p", f"record_path:={run.bag}",
+            "-p", "rerun_mode:=save", "-p", f"rerun_path:={run.rrd}"), env, base)
+        procs["kill"] = Proc("loads_kill", node_argv(
+            "loads_kill", "-p", "record:=true", "-p", f"record_path:={run.kill_bag}"), env, base)
+        procs["bad"] = Proc("loads_bad", node_argv(
+            "loads_bad", "-p", "record:=true", "-p", f"record_path:={run.bad_path}"), env, base)
+        for p in procs.values():
+            if not p.wait_log("ready:", 60):
+                run.error = f"{p.name} did not start:\n{p.log()[-3000:]}"
+                return run
+        # the probe sees every node's publishers before the sim starts
+        if not spin_until(lambda: subs["/loads_node/loads"].get_publisher_count() >= 1
+                          and subs["/loads_bad/loads"].get_publisher_count() >= 1, 20):
+            run.error = "probe did not discover the nodes' publishers"
+            return run
+        procs["sim"] = Proc("kinematics_sim", sim_argv(), env, base)
+        if not spin_until(lambda: len(run.probe["/loads_node/loads"]) > 0
+                          and len(run.probe["/loads_bad/loads"]) > 0, 30):
+            run.error = ("no loads reached the probe:\n"
+                         + "\n".join(f"--- {p.name}\n{p.log()[-2000:]}" for p in procs.values()))
+            return run
+        t0 = time.monotonic()
+        spin_for(KILL_AFTER)
+        kins = run.probe["/loads_node/kinematics"]
+        run.kill_last_kin_ns = stamp_ns(deserialize_message(kins[-1], WingKinematics)
+                                        .header.stamp)
+        run.rc["kill"] = procs["kill"].stop(signal.SIGKILL)
+        spin_for(max(0.0, DATA_SECONDS - (time.monotonic() - t0)))
+        run.sim_alive_at_sigterm = procs["sim"].alive()
+        procs["node"].send(signal.SIGTERM)
+        procs["bad"].send(signal.SIGTERM)
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and (procs["node"].alive() or procs["bad"].alive()):
+            ex.spin_once(timeout_sec=0.01)
+        spin_for(0.3)
+        run.rc["node"] = procs["node"].stop()
+        run.rc["bad"] = procs["bad"].stop()
+        run.rc["sim"] = procs["sim"].stop(signal.SIGINT)
+        probe.destroy_node()
+        ex.shutdown()
+    finally:
+        for p in procs.values():
+            p.stop(signal.SIGKILL, timeout=5)
+            run.logs[p.name] = p.log_path.read_text(errors="replace")
+        rclpy.try_shutdown(context=ctx)
+    return run
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory):
+    return live_run(tmp_path_factory)
+
+
+def _bag_messages(mcap_path, topic):
+    from mcap_ros2.reader import read_ros2_messages
+    return [m.ros_msg for m in read_ros2_messages(str(mcap_path), topics=[topic])]
+
+
+def _mcap(bag: Path) -> Path:
+    files = sorted(bag.glob("*.mcap"))
+    assert len(files) == 1, f"expected one .mcap in {bag}: {files}"
+    return files[0]
+
+
+# ------------------------------------------------------------------------------------------
+# the SIGTERM-ed, recorded node
+# ------------------------------------------------------------------------------------------
+def test_sigterm_mid_run_exits_zero_and_closes_bag(live):
+    """SIGTERM while the sim still streams: exit 0, bag finalized.
+
+    BUG (intermittent, since the EventsExecutor main loop in ullt_ros/rosmain.py): a SIGTERM
+    that lands during a kinematics callback makes ``pub.publish`` raise RCLError
+    "publisher's context is invalid"; it escapes ``executor.spin_once`` and the node exits 1
+    with a traceback (the bag is still closed by destroy_node)."""
+    assert live.sim_alive_at_sigterm, "the sim had stopped before the SIGTERM"
+    assert live.rc["node"] == 0, live.logs["loads_node"][-3000:]
+    assert "bag closed" in live.logs["loads_node"]
+    assert (live.bag / "metadata.yaml").is_file()
+    from mcap.reader import make_reader
+    with open(_mcap(live.bag), "rb") as f:
+        r = make_reader(f)
+        assert r.get_summary() is not None, "no MCAP summary: bag not finalized"
+        n = sum(1 for _ in r.iter_messages())
+    assert n > 0
+
+
+def test_metadata_yaml_matches_mcap(live):
+    from mcap.reader import make_reader
+    meta = yaml.safe_load((live.bag / "metadata.yaml").read_text())
+    info = meta["rosbag2_bagfile_information"]
+    assert info["version"] == 9
+    assert info["storage_identifier"] == "mcap"
+    mcap_file = _mcap(live.bag)
+    assert info["relative_file_paths"] == [mcap_file.name]
+    with open(mcap_file, "rb") as f:
+        r = make_reader(f)
+        header, summary = r.get_header(), r.get_summary()
+        assert header.profile == "ros2"
+        assert summary is not None
+        counts = {summary.channels[cid].topic: n
+                  for cid, n in summary.statistics.channel_message_counts.items()}
+        by_type = {summary.channels[cid].topic: summary.schemas[summary.channels[cid].schema_id]
+                   for cid in summary.channels}
+        for ch in summary.channels.values():
+            assert ch.message_encoding == "cdr"
+        compressions = {ci.compression for ci in summary.chunk_indexes}
+        assert compressions == {"zstd"}, compressions
+        actual = {}
+        for _, ch, _m in r.iter_messages():
+            actual[ch.topic] = actual.get(ch.topic, 0) + 1
+        rosbag2 = [m for m in r.iter_metadata() if m.name == "rosbag2"]
+    assert all(counts[t] == actual.get(t, 0) for t in counts), (counts, actual)
+    topics = {t["topic_metadata"]["name"]: t for t in info["topics_with_message_count"]}
+    expected_types = {"/loads_node/kinematics": "ullt_msgs/msg/WingKinematics",
+                      "/loads_node/loads": "ullt_msgs/msg/WingLoads",
+                      "/loads_node/wrench": "geometry_msgs/msg/WrenchStamped",
+                      "/loads_node/lev_warning": "std_msgs/msg/Bool",
+                      "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"}
+    for name, typ in expected_types.items():
+        assert topics[name]["topic_metadata"]["type"] == typ
+        assert topics[name]["topic_metadata"]["serialization_format"] == "cdr"
+        assert topics[name]["message_count"] == actual.get(name, 0), name
+        schema = by_type[name]
+        assert schema.name == typ and schema.encoding == "ros2msg"
+        if typ != "std_msgs/msg/Bool":
+            assert "MSG: std_msgs/Header" in schema.data.decode(), typ
+    assert set(topics) == set(counts)
+    assert info["message_count"] == sum(actual.values())
+    assert info["files"][0]["message_count"] == sum(actual.values())
+    for name in ("/loads_node/kinematics", "/loads_node/loads", "/loads_node/wrench",
+                 "/diagnostics"):
+        assert actual.get(name, 0) > 0, name
+    assert rosbag2 and "serialized_metadata" in rosbag2[0].metadata
+
+
+def test_probe_loads_wrench_are_in_bag(live):
+    from rclpy.serialization import deserialize_message
+    from geometry_msgs.msg import WrenchStamped
+    from ullt_msgs.msg import WingLoads
+    mcap_file = _mcap(live.bag)
+    bag = {stamp_ns(m.header.stamp): m for m in _bag_messages(mcap_file, "/loads_node/loads")}
+    probe = [deserialize_message(d, WingLoads) for d in live.probe["/loads_node/loads"]]
+    assert len(probe) > 0.8 * RATE * DATA_SECONDS
+    missing = [stamp_ns(m.header.stamp) for m in probe if stamp_ns(m.header.stamp) not in bag]
+    assert not missing, f"{len(missing)} of {len(probe)} received loads not in the bag"
+    diffs = {}
+    for m in probe:
+        b = bag[stamp_ns(m.header.stamp)]
+        assert b.header.frame_id == m.header.frame_id
+        for f in fields_equal(m, b, LOADS_FIELDS):
+            diffs[f] = diffs.get(f, 0) + 1
+    assert not diffs, f"fields differing between live and bag: {diffs}"
+    assert sum(m.valid for m in probe) > RATE, "too few valid loads received"
+    # wrench
+    bag_w = {stamp_ns(m.header.stamp): m for m in _bag_messages(mcap_file, "/loads_node/wrench")}
+    probe_w = [deserialize_message(d, WrenchStamped) for d in live.probe["/loads_node/wrench"]]
+    assert probe_w
+    for m in probe_w:
+        b = bag_w[stamp_ns(m.header.stamp)]
+        assert (b.wrench.force.z, b.wrench.torque.y) == (m.wrench.force.z, m.wrench.torque.y)
+    # lev warnings: the probe's sequence is a contiguous part of the recorded one
+    from std_msgs.msg import Bool
+    probe_lev = [deserialize_message(d, Bool).data for d in live.probe["/loads_node/lev_warning"]]
+    bag_lev = [m.data for m in _bag_messages(mcap_file, "/loads_node/lev_warning")]
+    assert probe_lev and len(probe_lev) <= len(bag_lev)
+    assert any(bag_lev[i:i + len(probe_lev)] == probe_lev
+               for i in range(len(bag_lev) - len(probe_lev) + 1))
+
+
+def test_sim_kinematics_are_in_bag(live):
+    from rclpy.serialization import deserialize_message
+    from ullt_msgs.msg import WingKinematics
+    mcap_file = _mcap(live.bag)
+    kin = _bag_messages(mcap_file, "/loads_node/kinematics")
+    loads = {stamp_ns(m.header.stamp) for m in _bag_messages(mcap_file, "/loads_node/loads")}
+    t = np.array([stamp_ns(m.header.stamp) for m in kin])
+    assert t.size > 0.8 * RATE * DATA_SECONDS
+    dt = np.diff(t)
+    assert np.all(np.abs(dt - 1e9 / RATE) < 1e3), "recorded kinematics are not contiguous"
+    # every sample received was answered (the last one may be cut by the SIGTERM)
+    unanswered = [s for s in t[:-1] if s not in loads]
+    assert not unanswered, f"{len(unanswered)} recorded kinematics without recorded loads"
+    # what the probe received from the sim, over the recorded span, is in the bag exactly
+    by_stamp = {stamp_ns(m.header.stamp): m for m in kin}
+    probe = [deserialize_message(d, WingKinematics) for d in live.probe["/loads_node/kinematics"]]
+    inside = [m for m in probe if t[0] <= stamp_ns(m.header.stamp) <= t[-1]]
+    assert len(inside) > 0.5 * t.size
+    for m in inside:
+        b = by_stamp.get(stamp_ns(m.header.stamp))
+        assert b is not None, f"sim sample {stamp_ns(m.header.stamp)} not in the bag"
+        assert b.header.frame_id == m.header.frame_id
+        assert not fields_equal(m, b, KIN_FIELDS)
+    # and it is the commanded motion: h = h0 cos(omega (t - t0))
+    h = np.array([m.heave for m in kin])
+    ts = (t - t[0]) * 1e-9
+    w = 2 * math.pi * FREQ
+    A = np.column_stack([np.cos(w * ts), np.sin(w * ts)])
+    c, *_ = np.linalg.lstsq(A, h, rcond=None)
+    assert abs(math.hypot(*c) - H0) < 1e-9
+    assert np.max(np.abs(A @ c - h)) < 1e-9
+
+
+# ------------------------------------------------------------------------------------------
+# Rerun
+# ------------------------------------------------------------------------------------------
+def test_rerun_save_rrd_verifies_and_has_entities(live):
+    from ullt_ros.rerun_view import ENTITIES
+    assert live.rrd.is_file() and live.rrd.stat().st_size > 0
+    v = rerun_cli("rrd", "verify", live.rrd)
+    assert v.returncode == 0, v.stdout + v.stderr
+    p = rerun_cli("rrd", "print", live.rrd)
+    assert p.returncode == 0, p.stderr[-2000:]
+    out = p.stdout
+    missing = [e for e in ENTITIES if f" - /{e} - " not in out]
+    assert not missing, f"entities missing from rrd print: {missing}"
+    # decimated to rerun_rate (10 Hz of sample time): ~10 rows per second of data
+    rows = sum(int(n) for n in re.findall(r"with (\d+) rows .* - /lesp/critical - ", out))
+    assert 0.8 * 10 * DATA_SECONDS <= rows <= 10 * (DATA_SECONDS + 4), rows
+
+
+# ------------------------------------------------------------------------------------------
+# SIGKILL and unwritable path
+# ------------------------------------------------------------------------------------------
+def test_sigkill_leaves_recoverable_bag(live):
+    from mcap.stream_reader import StreamReader
+    from mcap.records import Message
+    from ullt_ros.replay import read_bag
+    assert live.rc["kill"] == -signal.SIGKILL
+    assert not (live.kill_bag / "metadata.yaml").exists()
+    mcap_file = _mcap(live.kill_bag)
+    records, problems = read_bag(live.kill_bag)
+    assert records, "nothing recovered from the killed recording"
+    assert problems and str(mcap_file) in problems[0], problems
+    t = np.array([stamp_ns(r[3].header.stamp) for r in records])
+    assert np.all(np.abs(np.diff(t) - 1e9 / RATE) < 1e3), "recovered samples not contiguous"
+    lost = (live.kill_last_kin_ns - t[-1]) * 1e-9
+    assert lost <= 2.0, f"lost {lost:.2f} s of kinematics at the SIGKILL (flush period 1 s)"
+    assert t.size > RATE * (KILL_AFTER - 2.0)
+    # the plain StreamReader reads the same messages, then stops with an error
+    n, err = 0, None
+    try:
+        with open(mcap_file, "rb") as f:
+            for rec in StreamReader(f).records:
+                n += isinstance(rec, Message)
+    except Exception as exc:
+        err = exc
+    assert err is not None, "a killed recording has no footer: the reader must notice"
+    assert n >= t.size
+
+
+def test_unwritable_record_path_keeps_publishing(live):
+    from rclpy.serialization import deserialize_message
+    from ullt_msgs.msg import WingLoads
+    log = live.logs["loads_bad"]
+    assert "cannot record" in log and str(live.bad_path) in log, log[-2000:]
+    assert "ready:" in log
+    loads = [deserialize_message(d, WingLoads) for d in live.probe["/loads_bad/loads"]]
+    assert len(loads) > 0.8 * RATE * DATA_SECONDS
+    valid = [m for m in loads if m.valid]
+    assert len(valid) > RATE, "no valid loads from the node that cannot record"
+    assert all(math.isfinite(m.lift_coefficient) and len(m.cl) == 32 for m in valid)
+    assert "loads_bad" in live.diag, f"no /diagnostics from loads_bad: {list(live.diag)}"
+    level, values, message = live.diag["loads_bad"]
+    assert level == 2, (level, message)                       # DiagnosticStatus.ERROR
+    assert "cannot record" in values.get("recording", ""), values
+    assert "cannot record" in message
+    assert not live.bad_path.exists()
+
+
+def test_recording_node_diagnostics_report_the_bag(live):
+    level, values, message = live.diag["loads_node"]
+    assert values["recording"] == str(live.bag)
+    assert int(values["recorded_messages"]) > 0
+    assert level in (0, 1), message
+
+
+# ------------------------------------------------------------------------------------------
+# BagWriter unit tests (no ROS processes)
+# ------------------------------------------------------------------------------------------
+def _bool_cdr(v: bool) -> bytes:
+    return b"\x00\x01\x00\x00" + (b"\x01" if v else b"\x00")
+
+
+def test_bagwriter_counts_and_metadata(tmp_path):
+    from mcap.reader import make_reader
+    from mcap_ros2.reader import read_ros2_messages
+    from ullt_ros.recording import BagWriter, SENSOR_QOS
+    w = BagWriter(str(tmp_path / "b"), chunk_size=1024)
+    w.add_topic("/a", "std_msgs/msg/Bool")
+    w.add_topic("/b", "std_msgs/msg/Bool", SENSOR_QOS)
+    w.add_topic("/empty", "std_msgs/msg/Bool")
+    for i in range(500):
+        w.write("/a", _bool_cdr(i % 2 == 0), 1_000_000_000 + i * 1000)
+    for i in range(7):
+        w.write("/b", _bool_cdr(True), 2_000_000_000 + i)
+    w.close()
+    assert w.ok, w.error
+    assert w.message_count == 507
+    info = yaml.safe_load((tmp_path / "b" / "metadata.yaml").read_text())
+    info = info["rosbag2_bagfile_information"]
+    counts = {t["topic_metadata"]["name"]: t["message_count"]
+              for t in info["topics_with_message_count"]}
+    assert counts == {"/a": 500, "/b": 7, "/empty": 0}
+    assert info["message_count"] == 507
+    assert info["starting_time"]["nanoseconds_since_epoch"] == 1_000_000_000
+    assert info["duration"]["nanoseconds"] == 2_000_000_006 - 1_000_000_000
+    qos_b = [t for t in info["topics_with_message_count"]
+             if t["topic_metadata"]["name"] == "/b"][0]["topic_metadata"]["offered_qos_profiles"]
+    assert qos_b[0]["reliability"] == "best_effort"
+    with open(tmp_path / "b" / "b_0.mcap", "rb") as f:
+        r = make_reader(f)
+        s = r.get_summary()
+        assert len(s.chunk_indexes) > 1                      # small chunks
+        mcounts = {s.channels[c].topic: n for c, n in s.statistics.channel_message_counts.items()}
+    assert mcounts.get("/a") == 500 and mcounts.get("/b") == 7
+    data = [m.ros_msg.data for m in read_ros2_messages(str(tmp_path / "b" / "b_0.mcap"),
+                                                       topics=["/a"])]
+    assert data == [i % 2 == 0 for i in range(500)]
+
+
+def test_bagwriter_close_twice_and_write_after_close(tmp_path):
+    from ullt_ros.recording import BagWriter
+    w = BagWriter(str(tmp_path / "b"))
+    w.add_topic("/a", "std_msgs/msg/Bool")
+    w.write("/a", _bool_cdr(True), 5)
+    w.close()
+    meta = (tmp_path / "b" / "metadata.yaml").read_text()
+    size = (tmp_path / "b" / "b_0.mcap").stat().st_size
+    w.close()
+    w.write("/a", _bool_cdr(False), 6)
+    w.close()
+    assert w.ok and w.message_count == 1
+    assert (tmp_path / "b" / "metadata.yaml").read_text() == meta
+    assert (tmp_path / "b" / "b_0.mcap").stat().st_size == size
+
+
+def test_bagwriter_refuses_non_empty_folder(tmp_path):
+    from ullt_ros.recording import BagWriter
+    folder = tmp_path / "b"
+    folder.mkdir()
+    (folder / "keep.txt").write_text("precious")
+    w = BagWriter(str(folder))                  # must not raise
+    assert not w.ok and "not empty" in w.error and str(folder) in w.error
+    w.add_topic("/a", "std_msgs/msg/Bool")
+    w.write("/a", _bool_cdr(True), 1)
+    w.close()
+    w.close()
+    assert sorted(p.name for p in folder.iterdir()) == ["keep.txt"]
+    assert (folder / "keep.txt").read_text() == "precious"
+    # an existing empty folder is fine
+    empty = tmp_path / "e"
+    empty.mkdir()
+    w = BagWriter(str(empty))
+    w.add_topic("/a", "std_msgs/msg/Bool")
+    w.write("/a", _bool_cdr(True), 1)
+    w.close()
+    assert w.ok and (empty / "metadata.yaml").is_file()
+
+
+def test_bagwriter_unwritable_paths(tmp_path):
+    from ullt_ros.recording import BagWriter
+    (tmp_path / "afile").write_text("x")
+    w = BagWriter(str(tmp_path / "afile" / "bag"))
+    assert not w.ok and "cannot record" in w.error
+    w.write("/a", b"", 1)
+    w.close()
+    if os.geteuid() == 0:
+        return                                  # root writes into read-only folders
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        w = BagWriter(str(ro / "bag"))
+        assert not w.ok and "cannot record" in w.error
+        w.close()
+    finally:
+        ro.chmod(0o700)
+
+
+def test_bagwriter_undeclared_topic_does_not_kill_recording(tmp_path):
+    """A write to a topic never declared with add_topic must not stop the writer thread.
+
+    BUG (ullt_ros/recording.py, BagWriter._run): ``self.topics[name]`` raises KeyError, which
+    is not an OSError, so the writer thread dies silently: every later message is lost,
+    close() writes neither the MCAP summary nor metadata.yaml, and ``ok`` stays True."""
+    from ullt_ros.recording import BagWriter
+    w = BagWriter(str(tmp_path / "b"))
+    w.add_topic("/a", "std_msgs/msg/Bool")
+    w.write("/a", _bool_cdr(True), 1)
+    w.write("/undeclared", _bool_cdr(True), 2)
+    w.write("/a", _bool_cdr(False), 3)
+    w.close()
+    complete = (tmp_path / "b" / "metadata.yaml").is_file()
+    assert complete or not w.ok, "bag left incomplete while BagWriter.ok is True"
+    if complete:
+        assert w.message_count == 2
+
+
+def test_message_definition_nested_types():
+    from ullt_ros.recording import message_definition
+    text = message_definition("ullt_msgs/msg/WingLoads")
+    assert text.startswith("# Unsteady lifting-line")
+    assert "=" * 80 + "\nMSG: std_msgs/Header\n" in text
+    assert "MSG: builtin_interfaces/Time" in text
+    d = message_definition("diagnostic_msgs/msg/DiagnosticArray")
+    for dep in ("std_msgs/Header", "diagnostic_msgs/DiagnosticStatus", "diagnostic_msgs/KeyValue"):
+        assert f"MSG: {dep}\n" in d
+    with pytest.raises(FileNotFoundError):
+        message_definition("ullt_msgs/msg/NoSuchMessage")
+
+
+# ------------------------------------------------------------------------------------------
+# RerunLog unit tests
+# ------------------------------------------------------------------------------------------
+def _log_samples(rr, n, dt, st):
+    n_st = st.size
+    for i in range(n):
+        t = 100.0 + i * dt
+        lesp = 0.2 * np.cos(st) * math.sin(t)
+        rr.log(t, CL=math.sin(t), CM=0.1 * math.cos(t), lift=2.0, moment=0.1, cl=np.ones(n_st),
+               cm=np.zeros(n_st), lesp=lesp, lev_flags=np.abs(lesp) > 0.16,
+               lev_warning=bool(np.any(np.abs(lesp) > 0.16)), lesp_critical=0.16)
+
+
+def test_rerunlog_decimation_save(tmp_path):
+    from ullt_ros.rerun_view import ENTITIES, RerunLog
+    st = np.linspace(-1, 1, 8)
+    path = tmp_path / "unit.rrd"
+    rr = RerunLog("save", path=str(path), rate=10.0, stations=st)
+    _log_samples(rr, 1000, 1e-3, st)             # 1 s of 1 kHz stamps
+    assert 9 <= rr.count <= 11, rr.count
+    rr.close()
+    rr.close()
+    assert rr.rec is None
+    v = rerun_cli("rrd", "verify", path)
+    assert v.returncode == 0, v.stdout + v.stderr
+    out = rerun_cli("rrd", "print", path).stdout
+    assert all(f"/{e} " in out for e in ENTITIES), out[-2000:]
+
+
+def test_rerunlog_off_and_bad_mode():
+    from ullt_ros.rerun_view import RerunLog
+    rr = RerunLog("off")
+    assert not rr.due(0.0)
+    _log_samples(rr, 10, 0.1, np.linspace(-1, 1, 4))
+    assert rr.count == 0
+    rr.close()
+    with pytest.raises(ValueError):
+        RerunLog("bogus")
+    with pytest.raises(ValueError):
+        RerunLog("save", path="")
