@@ -280,13 +280,15 @@ def _do_live_run(base: Path) -> LiveRun:
             run.error = ("no loads reached the probe:\n"
                          + "\n".join(f"--- {p.name}\n{p.log()[-2000:]}" for p in procs.values()))
             return run
-        t0 = time.monotonic()
-        spin_for(KILL_AFTER)
+        # count-based, not wall-clock: a loaded machine only makes the run longer
+        n_loads = lambda: len(run.probe["/loads_node/loads"])
+        n0 = n_loads()
+        spin_until(lambda: n_loads() - n0 >= RATE * KILL_AFTER, 10 * KILL_AFTER + 30)
         kins = run.probe["/loads_node/kinematics"]
         run.kill_last_kin_ns = stamp_ns(deserialize_message(kins[-1], WingKinematics)
                                         .header.stamp)
         run.rc["kill"] = procs["kill"].stop(signal.SIGKILL)
-        spin_for(max(0.0, DATA_SECONDS - (time.monotonic() - t0)))
+        spin_until(lambda: n_loads() - n0 >= RATE * DATA_SECONDS, 10 * DATA_SECONDS + 30)
         run.sim_alive_at_sigterm = procs["sim"].alive()
         procs["node"].send(signal.SIGTERM)
         procs["bad"].send(signal.SIGTERM)

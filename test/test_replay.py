@@ -287,8 +287,10 @@ def bad_inputs(live, tmp_path_factory):
     src = sorted(live.bag.glob("*.mcap"))[0].read_bytes()
     n = len(src)
     files = {"cut": src[: int(0.6 * n)],
-             "flipped": src[: n // 2] + bytes(b ^ 0xFF for b in src[n // 2: n // 2 + 64])
-             + src[n // 2 + 64:],
+             # inside the chunked data section (the summary at the end is not covered by
+             # the data CRC the reader checks)
+             "flipped": src[: n // 4] + bytes(b ^ 0xFF for b in src[n // 4: n // 4 + 64])
+             + src[n // 4 + 64:],
              "cut_garbage": src[: int(0.6 * n)] + bytes(range(256)) * 20,
              "garbage": src + bytes(range(256)) * 20}
     for name, data in files.items():

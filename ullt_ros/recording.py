@@ -149,7 +149,8 @@ class BagWriter:
             self._file = open(self.mcap_path, "wb")
             comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
                     "none": CompressionType.NONE}[self.compression]
-            self._writer = Writer(self._file, chunk_size=self.chunk_size, compression=comp)
+            self._writer = Writer(self._file, chunk_size=self.chunk_size, compression=comp,
+                                  enable_data_crcs=True)
             self._writer.start(profile="ros2", library="ullt_ros")
         except (OSError, KeyError) as exc:
             self.error = f"cannot record to {self.path}: {exc}"
