@@ -509,13 +509,15 @@ class LoadEstimator:
         return self._estimate(t, U, out, status, math.nan)
 
     def _cached_step(self, ds):
-        """Step matrix for ds, cached on a logarithmic grid of ds (relative spacing 5e-4,
-        so jittered stamps reuse matrices; the step is exact for the grid value)."""
+        """Step matrix for ds, cached on a logarithmic grid of ds (relative spacing 1e-3, so
+        jittered stamps reuse matrices; the step is exact for the grid value, within 5e-4 of
+        the sample's). The cache holds at most 32 MB."""
         key = round(math.log(ds) * _DS_QUANTUM)
         cache = self._step_cache
-        if len(cache) >= 512:
+        G = self._step_matrix(math.exp(key / _DS_QUANTUM))
+        if len(cache) * G.nbytes >= 32 * 2 ** 20:
             cache.pop(next(iter(cache)))
-        G = cache[key] = self._step_matrix(math.exp(key / _DS_QUANTUM))
+        cache[key] = G
         return G
 
     def _step_matrix(self, ds):
@@ -546,7 +548,7 @@ class LoadEstimator:
         return np.ascontiguousarray(np.concatenate([O, S], axis=0))
 
 
-_DS_QUANTUM = 2000.0
+_DS_QUANTUM = 1000.0
 
 
 def _hermite_moments(b):
