@@ -167,8 +167,10 @@ class ULLTSolver:
         inner = md["cauchy"]
         nu = 2.0 * k * self.s
         if nu > 0:
-            qv = q_function(nu * self._absd)
-            J = np.einsum("iq,iqm->im", self._wsgn * qv, md["cosq"])
+            W = self._wsgn * q_function(nu * self._absd)            # (N, Q) complex
+            c = md["cosq"]                                          # (N, Q, M) real
+            # batched real matmuls (a complex-by-real einsum takes a slow generic loop)
+            J = (W.real[:, None, :] @ c)[:, 0, :] + 1j * (W.imag[:, None, :] @ c)[:, 0, :]
             inner = inner + nu * md["m"] * J
         return md["sin"] - coef[:, None] * inner
 
