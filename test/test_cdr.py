@@ -8,11 +8,11 @@ import struct
 import numpy as np
 import pytest
 
-pytest.importorskip("rclpy")
-from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
-from ullt_msgs.msg import WingKinematics, WingLoads  # noqa: E402
+from geometry_msgs.msg import WrenchStamped
+from rclpy.serialization import deserialize_message, serialize_message
+from ullt_msgs.msg import WingKinematics, WingLoads
 
-from ullt_ros.cdr import decode_kinematics, encode_loads  # noqa: E402
+from ullt_ros.cdr import decode_kinematics, encode_loads, encode_wrench
 
 KIN = ("freestream_speed", "heave", "pitch", "flap", "heave_rate", "pitch_rate", "flap_rate",
        "heave_accel", "pitch_accel", "flap_accel", "pitch_pivot")
@@ -165,3 +165,19 @@ def test_decode_kinematics_malformed():
     raw[16] = 0xFF
     with pytest.raises(ValueError):
         decode_kinematics(bytes(raw))
+
+
+@pytest.mark.parametrize("frame", FRAMES)
+def test_encode_wrench_roundtrip_through_rclpy(frame):
+    rng = np.random.default_rng(len(frame))
+    force, torque = tuple(rng.normal(size=3)), tuple(rng.normal(size=3))
+    sec, nsec = int(rng.integers(-2**31, 2**31)), int(rng.integers(0, 10**9))
+    m = deserialize_message(encode_wrench(sec, nsec, frame, force, torque), WrenchStamped)
+    assert (m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id) == (sec, nsec, frame)
+    w = m.wrench
+    assert (w.force.x, w.force.y, w.force.z) == force
+    assert (w.torque.x, w.torque.y, w.torque.z) == torque
+    # and the same length as rclpy's (whose padding bytes are uninitialised, so not compared)
+    ref = WrenchStamped()
+    ref.header.frame_id = frame
+    assert len(serialize_message(ref)) == len(encode_wrench(sec, nsec, frame, force, torque))

@@ -28,6 +28,9 @@ import numpy as np
 import pytest
 import yaml
 
+import ros_helpers as H
+from ros_helpers import ros_env
+
 REPO = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 PAPER = REPO / "config" / "paper_water_tunnel.yaml"
@@ -43,70 +46,16 @@ DEPTH = 1000                # history depth of the reliable kinematics link
 
 
 # ------------------------------------------------------------------------------------------
-# small process / domain helpers (self-contained: ros_helpers.py is edited elsewhere)
+# process helpers (ros_helpers.py)
 # ------------------------------------------------------------------------------------------
-def ros_env(domain: int) -> dict:
-    env = dict(os.environ)
-    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               RCUTILS_LOGGING_BUFFERED_STREAM="0", RCUTILS_COLORIZED_OUTPUT="0",
-               PYTHONUNBUFFERED="1")
-    env.pop("ROS_LOCALHOST_ONLY", None)
-    return env
-
-
-class Proc:
-    """A child process with its output in a log file; ``stop`` always reaps it."""
-
-    def __init__(self, name: str, argv, env: dict, log_dir: Path):
-        self.name = name
-        self.log_path = Path(log_dir) / f"{name}.log"
-        self._log = open(self.log_path, "wb")
-        self.proc = subprocess.Popen([str(a) for a in argv], stdout=self._log,
-                                     stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                     env=env, cwd=str(REPO), start_new_session=True)
-        self.pid = self.proc.pid
-        self.returncode = None
-
-    def log(self) -> str:
-        self._log.flush()
-        return self.log_path.read_text(errors="replace")
-
-    def alive(self) -> bool:
-        return self.proc.poll() is None
-
-    def wait_log(self, text: str, timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if text in self.log():
-                return True
-            if not self.alive():
-                return text in self.log()
-            time.sleep(0.05)
-        return False
+class Proc(H.RosProcess):
+    """ros_helpers.RosProcess, stopped with SIGTERM by default (the recording's finalizer)."""
 
     def send(self, sig) -> None:
-        if self.alive():
-            os.kill(self.pid, sig)
-
-    def wait(self, timeout: float):
-        try:
-            self.returncode = self.proc.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            return None
-        return self.returncode
+        self.send_signal(sig)
 
     def stop(self, sig=signal.SIGTERM, timeout: float = 10.0):
-        """Signal, wait, SIGKILL if needed (this process only); returns the exit code."""
-        try:
-            if self.alive():
-                os.kill(self.pid, sig)
-                if self.wait(timeout) is None:
-                    self.proc.kill()
-                    self.proc.wait(timeout=5)
-            self.returncode = self.proc.returncode
-            return self.returncode
-        finally:
-            self._log.close()
+        return super().stop(sig, timeout)
 
 
 def reliable(topic: str, side: str) -> list[str]:
