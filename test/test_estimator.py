@@ -590,3 +590,36 @@ def test_state_space_fit(name):
     assert err.max() < 2e-2
     # steady value exact
     assert np.max(np.abs(R[..., 0] - H[..., 0])) < 1e-12 * np.abs(H).max()
+
+
+# --- review regressions ---------------------------------------------------------------------
+def test_infinite_rates_rejected_and_state_unchanged():
+    est = LoadEstimator(EstimatorConfig(Wing.rectangular(3, 0.1), mode="state_space",
+                                        speed=0.1))
+    for i in range(5):
+        est.update(i * 0.01, heave=0.001 * i, rates=(0.1, 0, 0), accels=(0, 0, 0))
+    with pytest.raises(RejectedSample) as exc:
+        est.update(0.05, heave=0.005, rates=(math.inf, 0, 0), accels=(0, 0, 0))
+    assert exc.value.reason == "non_finite"
+    with pytest.raises(RejectedSample):
+        est.update(0.05, heave=0.005, rates=(0, 0, 0), accels=(0, -math.inf, 0))
+    e = est.update(0.05, heave=0.005, rates=(0.1, 0, 0), accels=(0, 0, 0))
+    assert e.valid and math.isfinite(e.CL) and np.all(np.isfinite(e.lesp))
+
+
+def test_harmonic_locks_when_the_window_exceeds_the_buffer():
+    """More samples per window than the buffer holds: the buffer thins itself, the span of
+    whole cycles stays, and the tracker still locks onto the right amplitude."""
+    wing = Wing.rectangular(3, 0.1)
+    est = LoadEstimator(EstimatorConfig(wing, mode="harmonic", speed=0.1,
+                                        max_window_samples=1000))
+    k, U, c, h0 = 0.4, 0.1, 0.1, 0.005
+    om = 2 * k * U / c
+    T = 2 * math.pi / om
+    t = np.arange(0, 5 * T, T / 2000)          # 2 cycles = 4000 samples > 1000
+    out = [est.update(float(x), heave=h0 * math.cos(om * x)) for x in t]
+    last = out[-2000:]                         # the last cycle: locked throughout
+    assert all(o.valid for o in last), [int(o.status) for o in last if not o.valid][:5]
+    sol = ULLTSolver(wing).solve(k, heave(), stations=est.table.stations)
+    amp = np.max(np.abs([o.CL for o in last]))
+    assert amp == pytest.approx(abs(sol.CL) * h0 / c, rel=1e-2)

@@ -1,4 +1,5 @@
 """The conventions used everywhere in ullt_ros: stated once, here."""
+import math
 
 #: Critical leading-edge suction parameter of the paper (NACA0008, Re = 10,000).
 LESP_CRITICAL_PAPER = 0.16
@@ -14,3 +15,13 @@ CONVENTIONS = (
     "C_L = int C_l c dy / (2 s cbar), C_M = int C_m c^2 dy / (2 s cbar^2); "
     "LESP = Theodorsen A0 corrected by F(y); SI units"
 )
+
+
+def frequency_hz(k: float, speed: float, mean_chord: float) -> float:
+    """Frequency [Hz] of chord reduced frequency k = omega cbar / (2U)."""
+    return k * 2.0 * speed / mean_chord / (2.0 * math.pi)
+
+
+def reduced_frequency(frequency: float, speed: float, mean_chord: float) -> float:
+    """k = omega cbar / (2U) of a frequency [Hz]."""
+    return 2.0 * math.pi * frequency * mean_chord / (2.0 * speed)

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import random
 import signal
@@ -23,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from . import replay, solve
-from .conventions import LESP_CRITICAL_PAPER
+from .conventions import LESP_CRITICAL_PAPER, frequency_hz
 from .geometry import Wing
 from .motion import heave
 from .ullt import ULLTSolver
@@ -68,7 +67,7 @@ def run_live(out: Path, cycles: float, rate: float, mode: str) -> Path:
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env["PYTHONUNBUFFERED"] = "1"
     bag = out / "bag"
-    period = math.pi * CHORD / (K * SPEED)          # 2 pi / omega, omega = 2 k U / c
+    period = 1.0 / frequency_hz(K, SPEED, CHORD)
     node_cmd = [sys.executable, "-m", "ullt_ros.loads_node", "--ros-args",
                 "--params-file", str(config_file()), "-p", f"estimator_mode:={mode}",
                 "-p", "record:=true", "-p", f"record_path:={bag}",

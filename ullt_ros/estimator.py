@@ -24,10 +24,12 @@ call returns a ``LoadEstimate`` for that instant. Two modes share one API:
         H(p) = H(0) + E1 p + E2 p^2 + sum_l C_l p / (p + beta_l),   C_l = -G_l / beta_l,
 
     so the steady value H(0) is exact and no large lag terms cancel at low frequency. Lag
-    states x_l' = -beta_l x_l + u' are advanced exactly over each sample's own ds for the cubic
-    Hermite interpolant of displacements and rates (so they always see the true displacement
+    states x_l' = -beta_l x_l + u' are advanced exactly (for a step within 5e-4 of the
+    sample's own ds: the step matrices are cached on a log grid) for the cubic Hermite
+    interpolant of displacements and rates (so they always see the true displacement
     change); the rates and accelerations are given, or estimated from the last four samples by
     the derivatives of their cubic interpolant. The E1 u' and E2 u'' terms use them directly.
+    The lag states start at rest: the wing is taken to be at rest before the first sample.
 
 Inputs are the modes of ``transfer.MODES``: heave h [m] (per h0* = h/cbar inside), pitch
 alpha [rad] about ``pivot``, flap beta [rad]. All loads follow ``conventions``.
@@ -41,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import optimize
 
-from .conventions import LESP_CRITICAL_PAPER
+from .conventions import LESP_CRITICAL_PAPER, frequency_hz
 from .geometry import Wing
 from .transfer import TransferTable
 from .ullt import DEFAULT_TERMS, default_stations
@@ -272,7 +274,11 @@ class LoadEstimator:
         return self._locked
 
     # -- validation ----------------------------------------------------------------------
-    def _check(self, t, q, U):
+    def _check(self, t, q, U, rates, accels):
+        for name, v in (("rates", rates), ("accelerations", accels)):
+            if v is not None and any(x in (math.inf, -math.inf) for x in v):
+                raise RejectedSample("non_finite", f"{name} {tuple(v)!r} not finite at "
+                                     f"t={t:.6f} (NaN means 'not given')")
         if not math.isfinite(t):
             raise RejectedSample("non_finite", f"sample time {t!r} is not finite")
         if not (math.isfinite(q[0]) and math.isfinite(q[1]) and math.isfinite(q[2])):
@@ -302,7 +308,7 @@ class LoadEstimator:
         if pivot is not None and pivot == pivot and pivot != self.config.pivot:
             heave, rates, accels = self._repivot(float(pivot), heave, pitch, rates, accels)
         q = (heave / self.cbar, float(pitch), float(flap))
-        self._check(t, q, U)
+        self._check(t, q, U, rates, accels)
         self._last_t = t
         self._count += 1
         if self.model is None:
@@ -342,12 +348,12 @@ class LoadEstimator:
 
     def _push(self, t, q, U):
         cap = self._t.size
-        if self._n == cap:                       # drop the oldest half (amortised O(1))
-            h = cap // 2
-            self._t[:cap - h] = self._t[h:]
-            self._q[:cap - h] = self._q[h:]
-            self._u[:cap - h] = self._u[h:]
-            self._n = cap - h
+        if self._n == cap:     # full: keep every other sample, so the time span is kept
+            h = (cap + 1) // 2             # (the fit uses <= 256 samples a window anyway)
+            self._t[:h] = self._t[:cap:2]
+            self._q[:h] = self._q[:cap:2]
+            self._u[:h] = self._u[:cap:2]
+            self._n = h
         i = self._n
         self._t[i] = t
         self._q[i] = q
@@ -581,7 +587,7 @@ def _hermite_moments(b):
 
 
 def _freq(k, U, cbar):
-    return k * 2 * U / cbar / (2 * math.pi) if k == k else math.nan
+    return frequency_hz(k, U, cbar) if k == k else math.nan
 
 
 _STATUS = {}

@@ -64,6 +64,18 @@ class Wing:
                    "tapered", float(mean_chord))
 
     @classmethod
+    def from_planform(cls, planform: str, aspect_ratio: float, mean_chord: float = 1.0,
+                      taper: float = 0.5) -> "Wing":
+        """``rectangular`` | ``elliptic`` | ``tapered`` wing of the given AR and mean chord."""
+        if planform == "rectangular":
+            return cls.rectangular(aspect_ratio, mean_chord)
+        if planform == "elliptic":
+            return cls.elliptic(aspect_ratio, mean_chord)
+        if planform == "tapered":
+            return cls.tapered(aspect_ratio, taper, mean_chord)
+        raise ValueError(f"unknown planform {planform!r}")
+
+    @classmethod
     def from_chord_samples(cls, y, chord, semispan: float | None = None) -> "Wing":
         """Chord samples c(y) at 0 <= y <= s (half span), interpolated linearly, mirrored."""
         y = np.asarray(y, dtype=float)

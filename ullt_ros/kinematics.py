@@ -10,12 +10,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .conventions import frequency_hz
+
 __all__ = ["Harmonic", "Kinematics", "reduced_to_hz"]
 
 
-def reduced_to_hz(k: float, speed: float, chord: float) -> float:
-    """Frequency [Hz] of chord reduced frequency k = omega cbar/(2U)."""
-    return k * 2.0 * speed / chord / (2.0 * math.pi)
+reduced_to_hz = frequency_hz       # Frequency [Hz] of k = omega cbar/(2U)
 
 
 @dataclass(frozen=True)

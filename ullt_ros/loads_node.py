@@ -106,6 +106,8 @@ class LoadsNode(Node):
         self.recorder = self._open_recorder()
         self.rerun = self._open_rerun()
         self._build_estimator(blocking=True)
+        if self._estimator is None:
+            raise RuntimeError(self._build_error or "model build failed")
         self.get_logger().info(
             f"ready: {self._values['planform']} wing, span {self._values['span']:g} m, "
             f"chord {self._values['chord']:g} m, {self._values['estimator_mode']} mode, "
@@ -306,12 +308,17 @@ class LoadsNode(Node):
             est = self._estimator
         if est is None:
             self.counts["unanswered_rebuilding"] += 1
+            self._lev_state = None                 # nothing current to repeat
             self._publish_invalid(header, Status.MODEL_REBUILDING)
             return
         try:
             e = est.update(**sample)
         except RejectedSample as exc:
             self._reject(exc.reason, str(exc))
+            return
+        except Exception as exc:                   # never let the estimator kill the node
+            self._reject("estimator_error", f"{type(exc).__name__}: {exc}")
+            self._publish_invalid(header, Status.MODEL_REBUILDING)
             return
         self._stamps.append(e.t)
         self._publish(header, e, est)
@@ -339,7 +346,9 @@ class LoadsNode(Node):
                            cm=e.cm, lesp=e.lesp, lev_flags=e.lev_flags,
                            lev_warning=e.lev_warning, lesp_critical=est.config.lesp_critical,
                            stations=est.table.stations)
-        if e.valid:
+        if not e.valid:
+            self._lev_state = None                 # the periodic repeat stops
+        else:
             self._publish_bytes(self.wrench_pub, "wrench", encode_wrench(
                 header.stamp.sec, header.stamp.nanosec, frame, (0.0, 0.0, e.lift),
                 (0.0, -e.moment, 0.0)))

@@ -36,8 +36,9 @@ PARAMS = (
     Param("chord", 0.1, "mean chord cbar [m] (rectangular: the chord)", 1e-5, 1e2,
           rebuild=True),
     Param("taper", 0.5, "tip/root chord ratio (tapered planform)", 0.01, 1.0, rebuild=True),
-    Param("chord_samples", [0.1, 0.1], "chord [m] at equally spaced stations from root to "
-          "tip (planform samples; scaled to the mean chord 'chord' if > 0)", rebuild=True),
+    Param("chord_samples", [0.1, 0.1], "chord distribution at equally spaced stations from "
+          "root to tip (planform samples; scaled to the mean chord 'chord', span kept)",
+          rebuild=True),
     Param("pitch_pivot", 0.25, "pitch axis x_p, chord fraction from the leading edge "
           "(default when a sample carries NaN)", 0.0, 1.0, rebuild=True),
     Param("moment_reference", 0.5, "moment reference x_m, chord fraction from the leading edge",
@@ -107,17 +108,14 @@ def validate(name: str, value) -> str | None:
 
 def build_wing(values: dict) -> Wing:
     span, chord = float(values["span"]), float(values["chord"])
-    ar = span / chord
     kind = values["planform"]
-    if kind == "rectangular":
-        return Wing.rectangular(ar, chord)
-    if kind == "elliptic":
-        return Wing.elliptic(ar, chord)
-    if kind == "tapered":
-        return Wing.tapered(ar, float(values["taper"]), chord)
+    if kind != "samples":
+        return Wing.from_planform(kind, span / chord, chord, float(values["taper"]))
+    # chord samples from root to tip, rescaled to the mean chord; the span is kept
     c = np.asarray(values["chord_samples"], dtype=float)
-    wing = Wing.from_chord_samples(np.linspace(0.0, span / 2, c.size), c)
-    return wing.scaled(chord) if chord > 0 else wing
+    y = np.linspace(0.0, span / 2, c.size)
+    raw = Wing.from_chord_samples(y, c)
+    return Wing.from_chord_samples(y, c * (chord / raw.mean_chord))
 
 
 def estimator_config(values: dict) -> EstimatorConfig:

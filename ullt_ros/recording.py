@@ -216,6 +216,15 @@ class BagWriter:
                 item = self._q.get(timeout=self.flush_period)
             except queue.Empty:
                 item = None
+            if item is not None and item[0] == "close":
+                try:
+                    if not self.error:
+                        self._finish()
+                except Exception as exc:
+                    self._fail(f"recording not finalized: {type(exc).__name__}: {exc}")
+                finally:
+                    self._file.close()
+                return
             try:
                 if item is None or time.monotonic() - last_flush >= self.flush_period:
                     if not self.error:
@@ -224,13 +233,6 @@ class BagWriter:
                 if item is None:
                     continue
                 kind = item[0]
-                if kind == "close":
-                    try:
-                        if not self.error:
-                            self._finish()
-                    finally:
-                        self._file.close()
-                    return
                 if self.error:
                     continue
                 if kind == "topic":

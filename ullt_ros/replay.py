@@ -101,8 +101,11 @@ def _params_from_file(path: str | None) -> dict:
     if not path:
         return values
     doc = yaml.safe_load(Path(path).read_text()) or {}
+    # the loads_node section (any namespace) or the wildcard one, as ros2 would apply them
     for node, body in doc.items():
-        if isinstance(body, dict) and "ros__parameters" in body:
+        name = str(node).rsplit("/", 1)[-1]
+        if name in ("loads_node", "**") and isinstance(body, dict) \
+                and "ros__parameters" in body:
             for k, v in body["ros__parameters"].items():
                 if k in values:
                     values[k] = v
@@ -176,8 +179,8 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
         speed[j] = e.speed
         q[j] = (sample["heave"] / est.cbar, sample["pitch"], sample["flap"])
         if writer is not None:
-            writer.write(loads_topic, loads_bytes(msg.header.stamp, msg.header.frame_id, e, est),
-                         log_ns)
+            frame = msg.header.frame_id or values["frame_id"]       # as loads_node does
+            writer.write(loads_topic, loads_bytes(msg.header.stamp, frame, e, est), log_ns)
         if rr is not None and rr.due(e.t):
             rr.log(e.t, CL=e.CL, CM=e.CM, lift=e.lift, moment=e.moment, cl=e.cl, cm=e.cm,
                    lesp=e.lesp, lev_flags=e.lev_flags, lev_warning=e.lev_warning,

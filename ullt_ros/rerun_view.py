@@ -125,7 +125,13 @@ class RerunLog:
             item = self._queue.get()
             if item is None:
                 return
-            self._send(item[0], **item[1])
+            try:
+                self._send(item[0], **item[1])
+            except Exception as exc:            # a viewer gone away must not stop the caller
+                self.error = f"{type(exc).__name__}: {exc}"
+                self.dropped += 1
+
+    error = ""
 
     def _send(self, t, *, CL, CM, lift, moment, cl, cm, lesp, lev_flags, lev_warning,
               lesp_critical, stations) -> None:
@@ -157,7 +163,10 @@ class RerunLog:
         """Flush and close the stream (finalizes an .rrd)."""
         if self.rec is not None:
             if self._queue is not None:
-                self._queue.put(None)
+                try:
+                    self._queue.put(None, timeout=30)
+                except queue.Full:
+                    pass
                 self._worker.join(timeout=30)
             try:
                 self.rec.flush()

@@ -80,11 +80,7 @@ def add_wing_options(p: argparse.ArgumentParser) -> None:
 
 
 def wing_from_args(args, mean_chord: float = 1.0) -> Wing:
-    if args.planform == "rectangular":
-        return Wing.rectangular(args.aspect_ratio, mean_chord)
-    if args.planform == "elliptic":
-        return Wing.elliptic(args.aspect_ratio, mean_chord)
-    return Wing.tapered(args.aspect_ratio, args.taper, mean_chord)
+    return Wing.from_planform(args.planform, args.aspect_ratio, mean_chord, args.taper)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -2,7 +2,7 @@
 # REP 103: SI units, angles in radians, z up. Chord fractions are measured from the leading edge.
 std_msgs/Header header    # stamp = sample time; frame_id = wing frame
 float64 freestream_speed  # U [m/s] > 0; NaN = use the node's default speed
-float64 heave             # h [m], root-section displacement, positive up (+z)
+float64 heave             # h [m], displacement of the sections' pitch axis, positive up (+z)
 float64 pitch             # alpha [rad], positive nose-up, about pitch_pivot
 float64 flap              # beta [rad], rigid rotation of each half-wing about the root chord, tips up positive: h(y) = beta*|y|
 float64 heave_rate        # [m/s]; NaN = not given (estimated from samples)
