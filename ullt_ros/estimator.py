@@ -387,15 +387,10 @@ class LoadEstimator:
         if n < 16:
             self._status_h = int(Status.WARMING_UP)
             return
-        # dominant channel (heave per h0*, angles in rad)
-        dev = q - q.mean(axis=0)
-        ch = int(np.argmax(np.abs(dev).max(axis=0)))
-        x = dev[:, ch]
-        amp = float(np.abs(x).max())
-        if amp == 0.0:
+        x, tc = dominant_crossings(t, q)
+        if x is None:
             self._status_h = int(Status.WARMING_UP)   # no motion: nothing periodic to lock on
             return
-        tc = _upward_crossings(t, x, 0.1 * amp)
         if tc.size < 2:
             self._status_h = int(Status.UNLOCKED if self._relock else Status.WARMING_UP)
             return
@@ -628,6 +623,19 @@ def _endpoint_derivatives(hist):
     return d1, d2
 
 
+def dominant_crossings(t, q):
+    """The dominant kinematic channel of samples q (n, 3) (heave per h0*, angles in rad),
+    as its deviation from the mean, and its upward zero crossings (hysteresis 10 % of the
+    amplitude); (None, empty) if nothing moves."""
+    dev = q - np.nanmean(q, axis=0)
+    ch = int(np.argmax(np.nanmax(np.abs(dev), axis=0)))
+    x = dev[:, ch]
+    amp = float(np.nanmax(np.abs(x)))
+    if not amp > 0:
+        return None, np.empty(0)
+    return x, _upward_crossings(t, x, 0.1 * amp)
+
+
 def _upward_crossings(t, x, hyst):
     """Interpolated times where x crosses 0 upwards, with hysteresis +-hyst."""
     state = np.where(x > hyst, 1, np.where(x < -hyst, -1, 0))
@@ -652,9 +660,13 @@ def _harmonic_fit(tau, q, omega, N, iters=2):
 
     Returns (omega, Q (N+1, 3) complex, relative rms residual)."""
     n = np.arange(N + 1)
-    for _ in range(iters + 1):
+
+    def design(omega):                 # columns cos(n w t), n = 0..N, then -sin(n w t), n >= 1
         wt = np.outer(tau, n * omega)
-        A = np.concatenate([np.cos(wt), -np.sin(wt[:, 1:])], axis=1)   # (M, 2N+1)
+        return wt, np.concatenate([np.cos(wt), -np.sin(wt[:, 1:])], axis=1)
+
+    for _ in range(iters + 1):
+        wt, A = design(omega)
         c, *_ = np.linalg.lstsq(A, q, rcond=None)
         a, b = c[:N + 1], np.concatenate([np.zeros((1, q.shape[1])), c[N + 1:]])
         # d/domega of sum a cos(n w t) - b sin(n w t) = -t n (a sin + b cos)
@@ -669,8 +681,7 @@ def _harmonic_fit(tau, q, omega, N, iters=2):
         omega += step
         if abs(step) < 1e-10 * omega:
             break
-    wt = np.outer(tau, n * omega)
-    A = np.concatenate([np.cos(wt), -np.sin(wt[:, 1:])], axis=1)
+    _, A = design(omega)
     c, *_ = np.linalg.lstsq(A, q, rcond=None)
     r = q - A @ c
     scale = np.sqrt(np.mean((q - q.mean(axis=0)) ** 2))

@@ -342,10 +342,7 @@ class LoadsNode(Node):
         self.counts["published"] += 1
         self._last_est = e
         if self.rerun is not None and self.rerun.due(e.t):
-            self.rerun.log(e.t, CL=e.CL, CM=e.CM, lift=e.lift, moment=e.moment, cl=e.cl,
-                           cm=e.cm, lesp=e.lesp, lev_flags=e.lev_flags,
-                           lev_warning=e.lev_warning, lesp_critical=est.config.lesp_critical,
-                           stations=est.table.stations)
+            self.rerun.log_estimate(e, est)
         if not e.valid:
             self._lev_state = None                 # the periodic repeat stops
         else:

@@ -182,9 +182,7 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
             frame = msg.header.frame_id or values["frame_id"]       # as loads_node does
             writer.write(loads_topic, loads_bytes(msg.header.stamp, frame, e, est), log_ns)
         if rr is not None and rr.due(e.t):
-            rr.log(e.t, CL=e.CL, CM=e.CM, lift=e.lift, moment=e.moment, cl=e.cl, cm=e.cm,
-                   lesp=e.lesp, lev_flags=e.lev_flags, lev_warning=e.lev_warning,
-                   lesp_critical=est.config.lesp_critical)
+            rr.log_estimate(e, est)
         if progress is not None and (i & 1023) == 0 and time.monotonic() - last_report > 0.2:
             last_report = time.monotonic()
             progress(i + 1, n)
@@ -213,7 +211,7 @@ def _first_harmonic(t, y, omega):
 
 def summarize(res: dict, est: LoadEstimator) -> dict:
     """Per-cycle first harmonics, LESP peaks per section, LEV-warning intervals."""
-    from .estimator import _upward_crossings
+    from .estimator import dominant_crossings
 
     t, valid = res["t"], res["status"] == 0
     out = {"samples": int(t.size), "input_messages": res["input_messages"],
@@ -226,12 +224,7 @@ def summarize(res: dict, est: LoadEstimator) -> dict:
         return out
     out["t_start"], out["t_end"] = float(t[0]), float(t[-1])
     # cycles of the dominant kinematic channel
-    q = res["q"]
-    dev = q - np.nanmean(q, axis=0)
-    ch = int(np.argmax(np.nanmax(np.abs(dev), axis=0)))
-    x = dev[:, ch]
-    amp = float(np.nanmax(np.abs(x)))
-    tc = _upward_crossings(t, x, 0.1 * amp) if amp > 0 else np.empty(0)
+    x, tc = dominant_crossings(t, res["q"])
     for a, b in zip(tc[:-1], tc[1:]):
         sel = (t >= a) & (t < b) & valid
         if sel.sum() < 8:

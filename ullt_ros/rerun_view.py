@@ -120,6 +120,12 @@ class RerunLog:
         except queue.Full:
             self.dropped += 1
 
+    def log_estimate(self, e, est) -> None:
+        """Log a ``LoadEstimate`` of ``LoadEstimator`` est (if due)."""
+        self.log(e.t, CL=e.CL, CM=e.CM, lift=e.lift, moment=e.moment, cl=e.cl, cm=e.cm,
+                 lesp=e.lesp, lev_flags=e.lev_flags, lev_warning=e.lev_warning,
+                 lesp_critical=est.config.lesp_critical, stations=est.table.stations)
+
     def _drain(self) -> None:
         while True:
             item = self._queue.get()
