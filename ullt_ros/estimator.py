@@ -422,9 +422,11 @@ class LoadEstimator:
         sel = slice(tw.size - 1 - stride * ((tw.size - 1) // stride), None, stride)
         t_ref = float(tw[-1])
         N = cfg.n_harmonics
+        iters = 2
         if self._locked and math.isfinite(self._omega_fit):
-            omega = self._omega_fit                  # warm start from the last fit
-        omega, Q, rel_res = _harmonic_fit(tw[sel] - t_ref, qw[sel], omega, N)
+            omega = self._omega_fit                  # warm start from the last fit:
+            iters = 1                                # one Gauss-Newton step suffices
+        omega, Q, rel_res = _harmonic_fit(tw[sel] - t_ref, qw[sel], omega, N, iters)
         Uw = float(self._u[start:n].mean())
         ks = (omega * self.cbar / (2 * Uw)) * np.arange(N + 1)
         self._omega = omega
