@@ -247,7 +247,6 @@ class LoadEstimator:
         self._u = np.empty(cap)
         self._n = 0                 # samples in the buffer
         self._last_t = -math.inf
-        self._count = 0
         # harmonic
         self._omega = math.nan
         self._Z = None              # (n_out, N+1) complex output coefficients
@@ -264,10 +263,6 @@ class LoadEstimator:
         self._x = None
         self._hist = []             # last four (t, q) for derivative estimates
         self._step_cache = {}
-
-    @property
-    def n_outputs(self) -> int:
-        return 2 + 3 * self.n_st
 
     @property
     def locked(self) -> bool:
@@ -310,7 +305,6 @@ class LoadEstimator:
         q = (heave / self.cbar, float(pitch), float(flap))
         self._check(t, q, U, rates, accels)
         self._last_t = t
-        self._count += 1
         if self.model is None:
             return self._update_harmonic(t, q, U)
         return self._update_state_space(t, q, U, rates, accels)

@@ -8,7 +8,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
 
 from .conventions import frequency_hz
 
@@ -74,8 +73,3 @@ class Kinematics:
                 qd[i] += -amp * h.n * thd * s
                 qdd[i] += -amp * (h.n * thd) ** 2 * c - amp * h.n * thdd * s
         return tuple(q), tuple(qd), tuple(qdd)
-
-    def samples(self, t: np.ndarray):
-        """Vectorised ``sample`` over an array of times: three arrays (len(t), 3)."""
-        out = [self.sample(float(x)) for x in t]
-        return tuple(np.array([o[j] for o in out]) for j in range(3))

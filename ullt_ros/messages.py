@@ -11,7 +11,7 @@ import math
 from .cdr import encode_loads
 from .estimator import LoadEstimate, LoadEstimator, RejectedSample
 
-__all__ = ["stamp_to_sec", "stamp_to_ns", "kinematics_sample", "joint_state_sample",
+__all__ = ["stamp_to_sec", "kinematics_sample", "joint_state_sample",
            "loads_bytes", "invalid_loads_bytes", "KINEMATICS_TYPE", "JOINT_STATE_TYPE",
            "LOADS_TYPE"]
 
@@ -22,10 +22,6 @@ LOADS_TYPE = "ullt_msgs/msg/WingLoads"
 
 def stamp_to_sec(stamp) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
-
-
-def stamp_to_ns(stamp) -> int:
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def kinematics_sample(msg) -> dict:

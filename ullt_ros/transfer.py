@@ -85,10 +85,6 @@ class TransferTable:
                 data[i, :, 0] = vals / (2j * 1e-7 * k_max)
         return cls(wing, k_grid, st, float(pivot), float(xm), solver.n_terms, data)
 
-    def in_range(self, k) -> np.ndarray:
-        k = np.asarray(k, dtype=float)
-        return (k >= 0) & (k <= self.k_max)
-
     def evaluate(self, k) -> TransferValues:
         """Interpolated transfer functions at reduced frequencies ``k`` (clipped to the grid)."""
         k = np.atleast_1d(np.asarray(k, dtype=float))
