@@ -129,15 +129,18 @@ def bench_outputs(tmp: Path, n: int) -> None:
     from ullt_ros.formats.outputs import BAG, RERUN, Outputs, RerunConfig
     from ullt_ros.pipeline import LoadsPipeline
     from ullt_ros.ros import params as P
-    est = LoadEstimator(P.estimator_config(dict(P.defaults(), default_speed=SPEED)))
+    u = 1.0                                     # the node bench's case: 1.27 Hz, 32 stations
+    est = LoadEstimator(P.estimator_config(dict(P.defaults(), default_speed=u)))
     pipe = LoadsPipeline(est)
-    omega = 2 * m.pi * K * 2 * SPEED / CHORD / 2 / m.pi
+    omega = 2 * K * u / CHORD
     t0 = 1_700_000_000 * 10**9
     cycle = []
     for i in range(4000):                       # one set of estimates, restamped below
         s = Sample(t0 + i * 1_000_000, H0_STAR * CHORD * m.cos(omega * i * 1e-3), 0.0, 0.0,
-                   SPEED, (m.nan,) * 3, (m.nan,) * 3, m.nan, "wing")
-        cycle.append(pipe.process(s).loads)
+                   u, (m.nan,) * 3, (m.nan,) * 3, m.nan, "wing")
+        out = pipe.process(s)
+        if out.estimate.valid:
+            cycle.append(out.loads)
     datas = []
     for i in range(n):
         b = bytearray(cycle[i % len(cycle)])

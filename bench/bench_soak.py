@@ -7,8 +7,10 @@ QoS (depth 1000) on the kinematics and loads links, random ROS_DOMAIN_ID. After 
 seconds the resident memory of the node and of its output process is sampled every --every
 seconds with a random jitter (out of step with the output process's periodic, bounded swings:
 the MCAP chunk buffer cut every second, Rerun's batches every few seconds, so that they are
-noise and not an aliased slow wave); printed: one line per minute, the least-squares RSS
-slope of each over all samples [MB/min], the loads lost at the probe (gaps in the stamps
+noise and not an aliased slow wave); printed: one line per minute, the least-squares slope
+over all samples [MB/min] of each one's RSS and of its anonymous + shared resident memory
+(RssAnon + RssShmem: where a leak grows; file-backed pages of the libraries come and go with
+the kernel's reclaim), the loads lost at the probe (gaps in the stamps
 received), the node's recording_dropped and rerun_dropped_frames, and whether the bag and the
 .rrd finalize after SIGTERM (``rerun rrd verify``). CI variant: test/ros/test_soak.py.
 """
@@ -25,6 +27,18 @@ from pathlib import Path
 import numpy as np
 
 
+def memory_mb(pid: int) -> tuple[float, float]:
+    """(RSS, RssAnon + RssShmem) of a process [MB] (Linux /proc): the second is where a leak
+    grows; file-backed pages (library code) come and go with the kernel's reclaim."""
+    kb = {}
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            key, _, value = line.partition(":")
+            if key in ("VmRSS", "RssAnon", "RssShmem"):
+                kb[key] = int(value.split()[0])
+    return kb["VmRSS"] / 1e3, (kb["RssAnon"] + kb["RssShmem"]) / 1e3
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--minutes", type=float, default=3.0, help="measured minutes")
@@ -33,6 +47,8 @@ def main() -> None:
     ap.add_argument("--every", type=float, default=0.25,
                     help="seconds between RSS samples (+- 40 %% random jitter)")
     ap.add_argument("--keep", action="store_true", help="keep the bag and .rrd")
+    ap.add_argument("--outputs", choices=("both", "bag", "rrd"), default="both",
+                    help="which outputs the node runs (one alone: where memory grows)")
     args = ap.parse_args()
 
     import psutil
@@ -81,9 +97,12 @@ def main() -> None:
     bag, rrd = base / "bag", base / "soak.rrd"
     procs = []
     try:
-        node = T.Proc("loads_node", T.node_argv(
-            "loads_node", "-p", "record:=true", "-p", f"record_path:={bag}",
-            "-p", "rerun_mode:=save", "-p", f"rerun_path:={rrd}"), env, base)
+        outs = []
+        if args.outputs in ("both", "bag"):
+            outs += ["-p", "record:=true", "-p", f"record_path:={bag}"]
+        if args.outputs in ("both", "rrd"):
+            outs += ["-p", "rerun_mode:=save", "-p", f"rerun_path:={rrd}"]
+        node = T.Proc("loads_node", T.node_argv("loads_node", *outs), env, base)
         procs.append(node)
         if not node.wait_log("ready:", 60):
             raise SystemExit("loads_node did not start:\n" + node.log()[-3000:])
@@ -96,7 +115,7 @@ def main() -> None:
         node_ps = psutil.Process(node.pid)
         out_ps = next(c for c in node_ps.children()
                       if "ullt_ros.formats.outputs" in " ".join(c.cmdline()))
-        t, rss = [], []
+        t, rss = [], []                          # (node, output) x (RSS, anon + shmem)
         rng = np.random.default_rng()
         stamps.clear()
         t0 = time.monotonic()
@@ -105,10 +124,10 @@ def main() -> None:
         next_print = 0.0
         while time.monotonic() - t0 < args.minutes * 60:
             t.append(time.monotonic() - t0)
-            rss.append((node_ps.memory_info().rss / 1e6, out_ps.memory_info().rss / 1e6))
+            rss.append(memory_mb(node_ps.pid) + memory_mb(out_ps.pid))
             if t[-1] >= next_print:
                 next_print += 60.0
-                print(f"{t[-1]:7.0f} {rss[-1][0]:8.2f} {rss[-1][1]:10.2f} {len(stamps):9d} "
+                print(f"{t[-1]:7.0f} {rss[-1][0]:8.2f} {rss[-1][2]:10.2f} {len(stamps):9d} "
                       f"{diag.get('recording_dropped', '?'):>11} "
                       f"{diag.get('rerun_dropped_frames', '?'):>13}", flush=True)
             spin_for(args.every * rng.uniform(0.6, 1.4))
@@ -129,22 +148,28 @@ def main() -> None:
         rclpy.try_shutdown(context=ctx)
     tm = np.array(t) / 60.0
     r = np.array(rss)
-    slopes = [float(np.polyfit(tm, r[:, j], 1)[0]) for j in (0, 1)]
+    slopes = [float(np.polyfit(tm, r[:, j], 1)[0]) for j in range(4)]
     span = int(round((got.max() - got.min()) * 1e-9 * args.rate)) + 1 if got.size else 0
-    print(f"RSS slope: node {slopes[0]:+.3f} MB/min ({r[0, 0]:.1f} -> {r[-1, 0]:.1f} MB), "
-          f"output process {slopes[1]:+.3f} MB/min ({r[0, 1]:.1f} -> {r[-1, 1]:.1f} MB), "
-          f"{len(t)} samples over {t[-1] / 60:.1f} min (target < 0.2 MB/min)")
+    for label, j in (("RSS", 0), ("anon+shmem", 1)):
+        print(f"{label} slope: node {slopes[j]:+.3f} MB/min ({r[0, j]:.1f} -> {r[-1, j]:.1f} MB), "
+              f"output process {slopes[j + 2]:+.3f} MB/min ({r[0, j + 2]:.1f} -> "
+              f"{r[-1, j + 2]:.1f} MB), {len(t)} samples over {t[-1] / 60:.1f} min "
+              f"(target < 0.2 MB/min)")
     print(f"probe: {np.unique(got).size} loads of {span} stamps in the window, lost "
           f"{span - np.unique(got).size}; node recording_dropped "
           f"{d.get('recording_dropped')}, rerun_dropped_frames {d.get('rerun_dropped_frames')}, "
           f"latency p50/p99 {d.get('latency_p50_ms')}/{d.get('latency_p99_ms')} ms")
-    v = T.rerun_cli("rrd", "verify", rrd, timeout=600)
-    print(f"SIGTERM: exit {rc} after {close_s:.1f} s; metadata.yaml "
-          f"{'written' if (bag / 'metadata.yaml').is_file() else 'MISSING'}; "
-          f"{[ln for ln in log.splitlines() if 'bag closed' in ln][-1:]}; rrd verify "
-          f"{'ok' if v.returncode == 0 else 'FAILED: ' + v.stderr[-300:]} "
-          f"({rrd.stat().st_size / 1e6:.0f} MB .rrd, "
-          f"{sum(f.stat().st_size for f in bag.iterdir()) / 1e6:.0f} MB bag)")
+    files = []
+    if args.outputs in ("both", "bag"):
+        meta = "written" if (bag / "metadata.yaml").is_file() else "MISSING"
+        files.append(f"metadata.yaml {meta}"
+                     f"; {[ln for ln in log.splitlines() if 'bag closed' in ln][-1:]}, "
+                     f"{sum(f.stat().st_size for f in bag.iterdir()) / 1e6:.0f} MB bag")
+    if args.outputs in ("both", "rrd"):
+        v = T.rerun_cli("rrd", "verify", rrd, timeout=600)
+        files.append(f"rrd verify {'ok' if v.returncode == 0 else 'FAILED: ' + v.stderr[-300:]}"
+                     f" ({rrd.stat().st_size / 1e6:.0f} MB .rrd)")
+    print(f"SIGTERM: exit {rc} after {close_s:.1f} s; " + "; ".join(files))
     if not args.keep:
         import shutil
         shutil.rmtree(base, ignore_errors=True)

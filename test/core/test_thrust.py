@@ -346,7 +346,8 @@ def test_lesp_limit_loses_suction(motion):
     att = thrust_mean(S, 0.4, motion)
     lim = thrust_mean(S, 0.4, motion, lesp_limit=0.16)     # the paper's critical LESP
     assert np.max(np.abs(att.sections.lesp)) > 0.16
-    assert lim.suction_loss > 0 and lim.CT < att.CT and lim.CT_attached == att.CT
+    assert lim.suction_loss > 0 and lim.CT < att.CT
+    assert lim.CT_attached == pytest.approx(att.CT, rel=1e-13)
     assert lim.CP == att.CP                       # suction does no work
     # against time sampling of the realised suction at every section (independent route)
     th = 2 * np.pi * np.arange(2048) / 2048

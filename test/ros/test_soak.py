@@ -3,13 +3,21 @@ real DDS, reliable QoS on the kinematics and loads links.
 
 After a warm-up (the output ring's pages touched, allocators settled) the resident memory of
 the node and of its output process is sampled every ``SAMPLE_EVERY`` seconds, with a random
-jitter; the least-squares slope over the samples must stay under ``SLOPE_LIMIT`` for each
-(the leak it guards against grew 4.5 MB/min). The output process has periodic, bounded
-swings (the MCAP chunk buffer, ~2 MB, cut every second; Rerun's batches every few seconds):
-sampling fast and out of step with them makes them noise around the trend, not an aliased
-slow wave that a fit would take for a slope. The probe must receive every loads answer in
-the window (reliable QoS: zero loss), the node must report no output frame dropped, and after
-SIGTERM the bag and the .rrd must be finalized.
+jitter; the least-squares slope over the samples must stay under ``SLOPE_LIMIT`` for the node
+(the leak it guards against grew 4.5 MB/min) and under ``OUTPUT_SLOPE_LIMIT`` for the output
+process. With the bag alone the output process is flat (+0.05 MB/min measured: glibc's heap
+tuned and trimmed, see ``ullt_ros.formats.allocator``); Rerun's .rrd writer holds the growing
+file's index until it closes the file (+0.3 to +0.5 MB/min at 1 kHz, measured with
+``bench/bench_soak.py --outputs rrd``), bounded by the recording's length and released at
+close. The slope asserted is that of the resident anonymous + shared memory (RssAnon +
+RssShmem: heap, buffers, the ring), where a leak grows; file-backed resident pages (the
+shared libraries' code, ~80 MB with Rerun) come and go as the kernel reclaims and re-reads
+them (proactive reclaim, e.g. DAMON) and are reported, not asserted. The output process has
+periodic, bounded swings (the MCAP chunk buffer, ~2 MB, cut every second; Rerun's batches
+every few seconds): sampling fast and out of step with them makes them noise around the
+trend, not an aliased slow wave that a fit would take for a slope. The probe must receive
+every loads answer in the window (reliable QoS: zero loss), the node must report no output
+frame dropped, and after SIGTERM the bag and the .rrd must be finalized.
 """
 from __future__ import annotations
 
@@ -29,13 +37,24 @@ RATE = 1000.0
 WARM_UP = 30.0              # s before the first RSS sample
 MEASURE = float(os.environ.get("ULLT_SOAK_SECONDS", "120"))
 SAMPLE_EVERY = 0.25         # s between RSS samples (+- 40 % random jitter)
-OUTPUT_SLOPE_LIMIT = 5.0      # MB/min of the output process: bounded, not yet flat
+OUTPUT_SLOPE_LIMIT = 1.0    # MB/min of the output process (Rerun's .rrd index grows)
 SLOPE_LIMIT = 0.2           # MB/min
 
 
-def slope_mb_per_min(t, rss) -> float:
-    """Least-squares slope [MB/min] of RSS samples [MB] at times t [s]."""
-    return float(np.polyfit(np.asarray(t, float) / 60.0, np.asarray(rss, float), 1)[0])
+def slope_mb_per_min(t, mb) -> float:
+    """Least-squares slope [MB/min] of memory samples [MB] at times t [s]."""
+    return float(np.polyfit(np.asarray(t, float) / 60.0, np.asarray(mb, float), 1)[0])
+
+
+def memory_mb(pid: int) -> tuple[float, float]:
+    """(RSS, RssAnon + RssShmem) of a process [MB] (Linux /proc)."""
+    kb = {}
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            key, _, value = line.partition(":")
+            if key in ("VmRSS", "RssAnon", "RssShmem"):
+                kb[key] = int(value.split()[0])
+    return kb["VmRSS"] / 1e3, (kb["RssAnon"] + kb["RssShmem"]) / 1e3
 
 
 @pytest.mark.timeout(int(WARM_UP + MEASURE + 150))
@@ -96,14 +115,14 @@ def test_soak_1khz_record_and_rerun(tmp_path):
         outs = [c for c in node_ps.children()
                 if "ullt_ros.formats.outputs" in " ".join(c.cmdline())]
         assert len(outs) == 1, "no output process"
-        t, rss_node, rss_out = [], [], []
+        t, mem_node, mem_out = [], [], []
         rng = np.random.default_rng()
         stamps.clear()
         t0 = time.monotonic()
         while time.monotonic() - t0 < MEASURE:
             t.append(time.monotonic() - t0)
-            rss_node.append(node_ps.memory_info().rss / 1e6)
-            rss_out.append(outs[0].memory_info().rss / 1e6)
+            mem_node.append(memory_mb(node_ps.pid))
+            mem_out.append(memory_mb(outs[0].pid))
             spin_for(SAMPLE_EVERY * rng.uniform(0.6, 1.4))
         got = np.array([a * 1_000_000_000 + b for a, b in stamps], dtype=np.int64)
         spin_for(1.5)                                    # a /diagnostics of the window
@@ -118,15 +137,15 @@ def test_soak_1khz_record_and_rerun(tmp_path):
             p.stop(signal.SIGKILL, timeout=5)
         rclpy.try_shutdown(context=ctx)
 
-    slopes = (slope_mb_per_min(t, rss_node), slope_mb_per_min(t, rss_out))
-    report = (f"RSS node {rss_node[0]:.1f} -> {rss_node[-1]:.1f} MB ({slopes[0]:+.3f} MB/min), "
-              f"output process {rss_out[0]:.1f} -> {rss_out[-1]:.1f} MB "
-              f"({slopes[1]:+.3f} MB/min) over {t[-1]:.0f} s")
+    rows = []
+    for name, mem in (("node", np.array(mem_node)), ("output process", np.array(mem_out))):
+        rows.append((name, slope_mb_per_min(t, mem[:, 1]), slope_mb_per_min(t, mem[:, 0]),
+                     mem[0], mem[-1]))
+    report = "; ".join(f"{n}: anon+shmem {a[1]:.1f} -> {b[1]:.1f} MB ({sa:+.3f} MB/min), RSS "
+                       f"{a[0]:.1f} -> {b[0]:.1f} MB ({sr:+.3f} MB/min)"
+                       for n, sa, sr, a, b in rows) + f" over {t[-1]:.0f} s"
     print(report)
-    # the loads path (the node) must be flat; the output process's own growth is reported
-    # (Rerun's recording stream grows there: an open item, see the README's benchmarks)
-    assert slopes[0] < SLOPE_LIMIT, report
-    assert slopes[1] < OUTPUT_SLOPE_LIMIT, report
+    assert rows[0][1] < SLOPE_LIMIT and rows[1][1] < OUTPUT_SLOPE_LIMIT, report
     # zero loss: every answer in the window reached the probe (reliable QoS)
     span = int(round((got.max() - got.min()) * 1e-9 * RATE)) + 1
     received = np.unique(got).size

@@ -31,7 +31,6 @@ import numpy as np
 from ullt_ros.core.conventions import LESP_CRITICAL_PAPER, frequency_hz
 from ullt_ros.core.geometry import Wing
 from ullt_ros.core.transfer import TransferTable
-from ullt_ros.core.thrust import instantaneous_thrust
 from ullt_ros.core.ullt import DEFAULT_TERMS, default_stations, station_weights
 from ullt_ros.estimation.bounds import Bounds
 from ullt_ros.estimation.harmonic import HarmonicTracker
@@ -60,6 +59,13 @@ GAP_FLOOR_CHORDS = 0.5
 #: stamps beyond +-MAX_STAMP_S (3,200 years) are garbage, refused ("bad_stamp")
 MAX_STAMP_S = 1e11
 MAX_STAMP_NS = round(MAX_STAMP_S * NS_PER_S)
+
+# status bits as ints (no enum arithmetic per sample)
+_WARMING_UP = int(Status.WARMING_UP)
+_SPEED_TOO_LOW = int(Status.SPEED_TOO_LOW)
+_RESYNC = int(Status.RESYNC)
+_IMPLAUSIBLE = int(Status.IMPLAUSIBLE)
+_TWO_PI = 2 * math.pi
 
 
 @dataclass(frozen=True)
@@ -181,7 +187,8 @@ class LoadEstimate:
 class LoadEstimator:
     """Streaming estimator; one instance per wing. Not thread-safe: call from one thread.
 
-    Per-sample work is a few small numpy operations; the harmonic mode refits its window
+    Per-sample work is a few small numpy operations (the model-only constants, such as the
+    weighted span sums of the power, are precomputed); the harmonic mode refits its window
     ``refits_per_cycle`` times a cycle (least squares over at most 256 samples).
 
     Robustness (docs/estimation.md §4-§5): samples outside the plausibility bounds are
@@ -223,8 +230,22 @@ class LoadEstimator:
         self.info = ModelInfo.of(config, self.table.stations)
         self._qS = 0.5 * config.density * self.wing.area          # per U^2
         self._abs_y = np.abs(self.table.stations) * self.wing.semispan
+        # the power is linear in the outputs: rows giving sum w C_l, sum w |y| C_l,
+        # sum w c C_l and sum w c C_m of a stacked output vector (``_power``)
+        n, w, c = self.n_st, self.info.weights, self.info.chords
+        rows = np.zeros((4, 2 + 3 * n))
+        rows[0, 2:2 + n] = w
+        rows[1, 2:2 + n] = w * self._abs_y
+        rows[2, 2:2 + n] = w * c
+        rows[3, 2 + n:2 + 2 * n] = w * c
+        self._power_rows = rows
+        self._arm = self.info.xm - self.info.pivot
         self.bounds = b = Bounds.of(config, self.table)
         self._strategy.bounds = b
+        # the input bounds as float tuples for the per-sample checks (no numpy scalars)
+        self._bq = tuple(b.q.tolist())
+        self._brate = tuple(b.rate.tolist())
+        self._baccel = tuple(b.accel.tolist())
         self._out_bound = b.outputs
         self._max_gap_ns = None if config.max_gap is None else round(config.max_gap * NS_PER_S)
 
@@ -241,6 +262,7 @@ class LoadEstimator:
         self._pending: tuple | None = None           # a stamp jump awaiting confirmation
         self._intervals: collections.deque = collections.deque(maxlen=GAP_HISTORY)
         self._interval_sum = 0
+        self._interval_max = 0                       # max(self._intervals), kept up to date
 
     def _resync(self) -> None:
         """Reset the strategy and the timeline; RESYNC until the next valid estimate."""
@@ -260,8 +282,8 @@ class LoadEstimator:
             raise RejectedSample("non_finite", f"sample time {t!r} is not finite")
         if abs(t) > MAX_STAMP_S:
             raise RejectedSample("bad_stamp", f"sample time {t!r} s is beyond +-{MAX_STAMP_S:g} s")
-        return self.push(Sample(round(t * NS_PER_S), float(heave), float(pitch), float(flap),
-                                speed, rates, accels, pivot))
+        return self._take(round(t * NS_PER_S), float(heave), float(pitch), float(flap), speed,
+                          rates, accels, pivot)
 
     def push(self, s: Sample) -> LoadEstimate:
         """Take one sample (SI units, radians) and return the loads at its stamp.
@@ -276,14 +298,17 @@ class LoadEstimator:
         status RESYNC and no values; backward, it is refused (``out_of_order``). The next
         sample decides: back on the timeline, the jump was a glitch (forgotten); following
         the jumped stamp, it was a new timeline and the estimator resynchronises on it."""
+        return self._take(s.stamp_ns, s.heave, s.pitch, s.flap, s.speed, s.rates, s.accels,
+                          s.pivot)
+
+    def _take(self, stamp, heave, pitch, flap, speed, rates, accels, pivot) -> LoadEstimate:
+        """``push`` of a sample's fields."""
         cfg = self._config
-        U = cfg.speed if s.speed is None or s.speed != s.speed else float(s.speed)
-        heave, rates, accels = float(s.heave), s.rates, s.accels
-        pivot = s.pivot
+        U = cfg.speed if speed is None or speed != speed else float(speed)
+        heave = float(heave)
         if pivot is not None and pivot == pivot and pivot != cfg.pivot:
-            heave, rates, accels = self._repivot(float(pivot), heave, s.pitch, rates, accels)
-        q = (heave / self.cbar, float(s.pitch), float(s.flap))
-        stamp = s.stamp_ns
+            heave, rates, accels = self._repivot(float(pivot), heave, pitch, rates, accels)
+        q = (heave / self.cbar, float(pitch), float(flap))
         self._check(stamp, q, U, rates, accels)
         last = self._last_ns
         if last is not None:
@@ -309,8 +334,7 @@ class LoadEstimator:
                 forward = d > 0
                 self._pending = (stamp, q, U, rates, accels, forward)
                 if forward:
-                    return self._estimate(stamp, U, None, int(Status.RESYNC), math.nan, q,
-                                          (0.0, 0.0, 0.0))
+                    return self._estimate(stamp, U, None, _RESYNC, math.nan, q, (0.0, 0.0, 0.0))
                 raise RejectedSample("out_of_order", f"stamp t={stamp * 1e-9:.9f} is older "
                                      f"than the last ({last * 1e-9:.9f}) by more than the gap "
                                      f"limit: a new timeline if the next sample follows it")
@@ -326,7 +350,7 @@ class LoadEstimator:
         iv = self._intervals
         chord_time = self.cbar / U * NS_PER_S
         if len(iv) >= GAP_MIN_INTERVALS:
-            return max(GAP_FACTOR * max(iv), round(GAP_FLOOR_CHORDS * chord_time))
+            return max(GAP_FACTOR * self._interval_max, round(GAP_FLOOR_CHORDS * chord_time))
         return round(GAP_START_CHORDS * chord_time)
 
     def _process(self, stamp, q, U, rates, accels) -> LoadEstimate:
@@ -356,21 +380,27 @@ class LoadEstimator:
             out, status, k = strategy.step(t, q, U)
             lesp_amp, harm = strategy.lesp_amplitude, strategy.harmonics
             if out is not None:
-                q, qdot = strategy.kinematics(t)     # the fitted motion, not a raw glitch
+                q, qdot = strategy.fitted            # the fitted motion, not a raw glitch
             else:
                 qdot = (0.0, 0.0, 0.0)
         self._t0_ns = t0                             # commit (the strategy accepted it)
         last = self._last_ns
         if last is not None:
             d = stamp - last
+            dropped = None
             if len(iv) == iv.maxlen:
-                self._interval_sum -= iv[0]
+                dropped = iv[0]
+                self._interval_sum -= dropped
             iv.append(d)
             self._interval_sum += d
+            if d >= self._interval_max:
+                self._interval_max = d
+            elif dropped == self._interval_max:
+                self._interval_max = max(iv)
         self._last_ns = stamp
         if slow:
-            status |= Status.SPEED_TOO_LOW
-        if status & Status.RESYNC:                   # the strategy found its state corrupted
+            status |= _SPEED_TOO_LOW
+        if status & _RESYNC:                         # the strategy found its state corrupted
             self._resync()                           # and reset: the next sample starts afresh
         return self._estimate(stamp, U, out, status, k, q, qdot, lesp_amp, harm)
 
@@ -388,7 +418,7 @@ class LoadEstimator:
                                  f"t={stamp_ns * 1e-9:.6f}")
         if not math.isfinite(U) or U <= 0:
             raise RejectedSample("bad_speed", f"freestream speed {U!r} m/s must be finite and > 0")
-        bq = b.q
+        bq = self._bq
         if not (abs(q[0]) <= bq[0] and abs(q[1]) <= bq[1] and abs(q[2]) <= bq[2]):
             raise RejectedSample("implausible", f"kinematics (heave {q[0] * self.cbar:.6g} m, "
                                  f"pitch {q[1]:.6g}, flap {q[2]:.6g} rad) outside the bounds "
@@ -398,8 +428,8 @@ class LoadEstimator:
                                  f"{b.max_speed:g}")
         if rates is not None or accels is not None:
             ts = self.cbar / (2.0 * U)               # to reduced units: heave per cbar, d/ds
-            for name, v, lim, f in (("rates", rates, b.rate, ts),
-                                    ("accelerations", accels, b.accel, ts * ts)):
+            for name, v, lim, f in (("rates", rates, self._brate, ts),
+                                    ("accelerations", accels, self._baccel, ts * ts)):
                 if v is None:
                     continue
                 x0, x1, x2 = v[0], v[1], v[2]
@@ -429,56 +459,66 @@ class LoadEstimator:
         n = self.n_st
         t = stamp_ns * 1e-9
         freq = frequency_hz(k, U, self.cbar) if k == k else math.nan
-        th = None
+        valid = False
         if out is not None and not status & INVALID_BITS:
-            if not (np.abs(out) <= self._out_bound).all():        # also catches NaN
-                status |= Status.IMPLAUSIBLE
+            mag = np.abs(out)                   # (a count, not .all(): cheaper on tiny arrays)
+            if np.count_nonzero(mag <= self._out_bound) != mag.size:     # also catches NaN
+                status |= _IMPLAUSIBLE
             else:
-                th = self._thrust(U, q, qdot, out[2:2 + n], out[2 + n:2 + 2 * n],
-                                  out[2 + 2 * n:], None)
+                cl, lesp = out[2:2 + n], out[2 + 2 * n:]
+                cs, ct, CT = self._thrust(q[1], cl, lesp)
+                CP = self._power(U, qdot, out)
                 # sections' c_t, c_s, c_p are bounded by construction (bounded inputs, rates
                 # and outputs); the wing's means (positive weights) catch any NaN or inf
                 b = self.bounds
-                if not (abs(th.CT) <= b.ct and abs(th.CP) <= b.cp):
-                    status |= Status.IMPLAUSIBLE
-                    th = None
+                valid = abs(CT) <= b.ct and abs(CP) <= b.cp
+                if not valid:
+                    status |= _IMPLAUSIBLE
         if self._resyncing:
-            if th is None:
-                status |= Status.RESYNC
+            if not valid:
+                status |= _RESYNC
             else:
                 self._resyncing = False
-        if th is None:
+        if not valid:
             nan = np.full(n, np.nan)
             return LoadEstimate(t, math.nan, math.nan, math.nan, math.nan, nan, nan, nan,
-                                np.zeros(n, bool), False, _status(status or Status.WARMING_UP),
+                                np.zeros(n, bool), False, _status(status or _WARMING_UP),
                                 U, k, freq, stamp_ns=stamp_ns, info=self.info)
         cfg = self._config
-        CL = float(out[0])
-        CM = float(out[1])
-        cl, cm, lesp = out[2:2 + n], out[2 + n:2 + 2 * n], out[2 + 2 * n:]
-        flags = np.abs(lesp) > cfg.lesp_critical
+        CL, CM = out[:2].tolist()
+        cm = out[2 + n:2 + 2 * n]
+        lesp_mag = mag[2 + 2 * n:]
+        flags = lesp_mag > cfg.lesp_critical
         qS = self._qS * U * U
-        CT, loss = th.CT, 0.0
+        CT_attached, loss = CT, 0.0
         if cfg.lesp_limited_suction:
-            CT = self._thrust(U, q, qdot, cl, cm, lesp, cfg.lesp_critical).CT
-            loss = th.CT - CT
-        CS = float(self.info.weights @ th.cs)
-        return LoadEstimate(t, CL, CM, qS * CL, qS * self.cbar * CM, cl, cm, lesp, flags,
-                            bool(flags.any()), _status(status), U, k, freq, lesp_amp, harm,
-                            stamp_ns, self.info, CT, CS, loss, th.CP, qS * CT, qS * U * th.CP,
-                            th.ct, th.cs)
+            CT = self._thrust(q[1], cl, np.minimum(lesp_mag, cfg.lesp_critical))[2]
+            loss = CT_attached - CT
+        CS = float(self.info.weights.dot(cs))
+        lev = bool(np.count_nonzero(flags))                # (cheaper than flags.any())
+        return LoadEstimate(t, CL, CM, qS * CL, qS * self.cbar * CM, cl, cm, lesp, flags, lev,
+                            _status(status), U, k, freq, lesp_amp, harm, stamp_ns, self.info,
+                            CT, CS, loss, CP, qS * CT, qS * U * CP, ct, cs)
 
-    def _thrust(self, U, q, qdot, cl, cm, lesp, limit):
-        """Instantaneous suction, thrust and power (``core.thrust``): the pitch alpha tilts
-        the normal force; the moment reference x_m moves with the pitch axis's heave, the
-        flap and the pitch rate: hdot_m = hdot_p + beta_dot |y| - alpha_dot (x_m - x_p) c."""
-        info = self.info
-        c = info.chords
-        alpha_dot = qdot[1]
-        hdot = (qdot[0] * self.cbar + qdot[2] * self._abs_y
-                - alpha_dot * (info.xm - info.pivot) * c) / U
-        return instantaneous_thrust(lesp, cl, cm, q[1], hdot, alpha_dot * c / U, info.weights,
-                                    lesp_limit=limit)
+    def _thrust(self, alpha, cl, lesp):
+        """Instantaneous suction and chordwise force per section and the wing's thrust
+        (``core.thrust.instantaneous_thrust``): c_s = 2 pi L^2, c_t = c_s - C_l alpha (the
+        pitch alpha tilts the normal force), C_T = sum w c_t. Returns (c_s, c_t, C_T); ``lesp``
+        already limited to LESP_crit for the LESP-limited thrust."""
+        cs = (_TWO_PI * lesp) * lesp
+        ct = cs - cl * alpha
+        return cs, ct, float(self.info.weights.dot(ct))
+
+    def _power(self, U, qdot, out) -> float:
+        """Instantaneous power C_P = sum w c_p, c_p = -(C_l hdot_m/U + C_m alphadot c/U)
+        (``core.thrust.instantaneous_thrust``), from the stacked outputs: the moment reference
+        x_m moves with the pitch axis's heave, the flap and the pitch rate, hdot_m = hdot_p +
+        beta_dot |y| - alpha_dot (x_m - x_p) c, so C_P is linear in the outputs and needs only
+        their weighted span sums (one product with the precomputed ``_power_rows``)."""
+        s_cl, s_ycl, s_ccl, s_ccm = self._power_rows.dot(out).tolist()
+        hdot, alpha_dot, beta_dot = qdot
+        return -(hdot * self.cbar * s_cl + beta_dot * s_ycl
+                 + alpha_dot * (s_ccm - self._arm * s_ccl)) / U
 
 
 _STATUS: dict[int, Status] = {}

@@ -83,7 +83,8 @@ class HarmonicTracker:
 
     ``step(t, q, U)`` takes one accepted sample (t [s] relative to the first sample) and
     returns ``(outputs or None, status bits, k)``: the stacked outputs (C_L, C_M, c_l, c_m,
-    LESP per station) reconstructed at t when locked."""
+    LESP per station) reconstructed at t when locked; ``fitted`` is then (q, dq/dt) of the
+    fitted kinematics at t (``kinematics``), from the same product."""
 
     def __init__(self, table: TransferTable, cbar: float, *, n_harmonics: int,
                  window_cycles: float, capacity: int, refits_per_cycle: int = 2):
@@ -116,6 +117,11 @@ class HarmonicTracker:
         self.lesp_amplitude: np.ndarray | None = None
         self.harmonics: np.ndarray | None = None
         self._nh = np.arange(self.n_harmonics + 1, dtype=float)
+        self._inh = 1j * self._nh
+        # [outputs; q; dq/dt] = M [Re e_n, Im e_n]_n with e_n = e^{i n omega (t - t_ref)}: the
+        # harmonics' real and (negated) imaginary parts interleaved, set at each refit
+        self._M: np.ndarray | None = None
+        self.fitted: tuple[tuple, tuple] = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
         self.outliers = 0                   # samples dropped as outliers since the reset
 
     def step(self, t: float, q, U: float) -> tuple[np.ndarray | None, int, float]:
@@ -126,10 +132,14 @@ class HarmonicTracker:
             self._since_fit = 0
         om = self._omega
         k = om * self.cbar / (2 * U) if om == om else math.nan
-        if self._Z is None or self._status:
+        if self._Z is None or self._M is None or self._status:
             return None, self._status or int(Status.WARMING_UP), k
-        out = (self._Z @ np.exp((1j * om * (t - self._t_ref)) * self._nh)).real
-        return out, 0, k
+        e = np.exp(self._inh * (om * (t - self._t_ref)))        # e^{i n omega (t - t_ref)}
+        y = self._M.dot(e.view(float))                            # (= Re of [Z; QD] e)
+        n_out = self._Z.shape[0]
+        v = y[n_out:].tolist()
+        self.fitted = ((v[0], v[1], v[2]), (v[3], v[4], v[5]))
+        return y[:n_out], 0, k
 
     def rates(self, t: float) -> tuple[float, float, float]:
         """dq/dt of the fitted kinematics at t (valid while locked)."""
@@ -263,6 +273,8 @@ class HarmonicTracker:
         self.lesp_amplitude = np.abs((Z[2 + 2 * self.n_st:] @ phase).real).max(axis=1)
         self.harmonics = Q.T.copy()
         self._QD = np.concatenate([self.harmonics, self.harmonics * (1j * omega * self._nh)])
+        ZQ = np.concatenate([Z, self._QD])
+        self._M = np.stack([ZQ.real, -ZQ.imag], axis=-1).reshape(ZQ.shape[0], -1)
         self._omega_fit = omega
         self.locked = True
         self._relock = False

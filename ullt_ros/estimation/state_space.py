@@ -186,20 +186,22 @@ class StateSpaceStepper:
     @bounds.setter
     def bounds(self, b: Bounds | None) -> None:
         self._bounds = b
+        # (float tuples: no numpy scalars in the per-sample checks)
         if b is None:                                # no bounds: no outlier test, no checks
-            self._floor = np.full(3, np.inf)
+            self._floor = (math.inf,) * 3
             self._xmax = math.inf
-            self._rmax_b = self._amax_b = np.full(3, np.inf)
+            self._rmax_b = self._amax_b = (math.inf,) * 3
         else:
-            self._floor = SPIKE_FLOOR * b.q
+            self._floor = tuple((SPIKE_FLOOR * b.q).tolist())
             self._xmax = float(b.state.max())          # (the largest mode's bound)
-            self._rmax_b, self._amax_b = b.rate, b.accel
+            self._rmax_b, self._amax_b = tuple(b.rate.tolist()), tuple(b.accel.tolist())
 
     def reset(self) -> None:
         """Back to rest (the step-matrix cache is kept: it depends on the model only)."""
         self._x: np.ndarray | None = None
         self._nt: list[float] = []                   # derivative nodes: times [s]
         self._ny: list[tuple] = []                   #   and (q, v) per node (v NaN: not given)
+        self._Y = np.zeros((DERIV_NODES, 6))         #   the same (q, v), in its last rows
         self._t_first_of_node = self._t_last = 0.0   # the newest node's first, newest sample
         self._n_in_node = 0
         self._prev: Any = None                       # (t, q, u') of the last sample
@@ -258,7 +260,7 @@ class StateSpaceStepper:
                 G = self._cached_step(ds)
             # one product gives the outputs and the new lag states:
             # [out; x1] = G [x0, u, u', u'', u'_0, u_0]
-            res = G @ np.concatenate((self._x, v, r0, q0))
+            res = G.dot(np.concatenate((self._x, v + r0 + q0)))
             out = res[:self._n_out]
             self._x = res[self._n_out:]
             if not np.abs(self._x).max() <= self._xmax:       # non-finite or implausible
@@ -305,19 +307,25 @@ class StateSpaceStepper:
                              f"motion at t={t:.6f} s (relative)")
 
     def _push_node(self, t, q, rates, merge) -> None:
-        v = (math.nan, math.nan, math.nan) if rates is None else tuple(float(x) for x in rates)
-        y = (q[0], q[1], q[2], v[0], v[1], v[2])
+        if rates is None:
+            y = (q[0], q[1], q[2], math.nan, math.nan, math.nan)
+        else:
+            y = (q[0], q[1], q[2], float(rates[0]), float(rates[1]), float(rates[2]))
         nt, ny = self._nt, self._ny
         self._t_last = t
         if nt and t - self._t_first_of_node < merge:  # one node per burst: its mean
             k = self._n_in_node = self._n_in_node + 1
             nt[-1] += (t - nt[-1]) / k
             ny[-1] = tuple(a + (b - a) / k for a, b in zip(ny[-1], y))
+            self._Y[-1] = ny[-1]
             return
         self._t_first_of_node = t
         self._n_in_node = 1
         nt.append(t)
         ny.append(y)
+        Y = self._Y
+        Y[:-1] = Y[1:]
+        Y[-1] = y
         if len(nt) > DERIV_NODES:
             del nt[0]
             del ny[0]
@@ -331,12 +339,10 @@ class StateSpaceStepper:
         if n < 2:
             return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), False
         W, h = self._weights(nt)
-        c = W @ np.array(self._ny)                   # (2, 6): c1, c2 of the scaled fit
-        d1 = c[0] / h
-        d2 = c[1] * (2.0 / (h * h))
-        rate = (float(d1[0]), float(d1[1]), float(d1[2]))
-        acc = tuple(float(d1[3 + m]) if d1[3 + m] == d1[3 + m] else float(d2[m])
-                    for m in range(3))
+        c1, c2 = W.dot(self._Y[DERIV_NODES - n:]).tolist()   # (2, 6): c1, c2 of the fit
+        f2 = 2.0 / (h * h)
+        rate = (c1[0] / h, c1[1] / h, c1[2] / h)
+        acc = tuple(c1[3 + m] / h if c1[3 + m] == c1[3 + m] else c2[m] * f2 for m in range(3))
         return rate, acc, n >= DERIV_NODES
 
     def _weights(self, nt):
@@ -347,19 +353,20 @@ class StateSpaceStepper:
         regular stream computes them once."""
         tn = self._t_last                            # evaluated at the newest sample
         h = tn - nt[0]
-        key = tuple(round((ti - tn) / h * WEIGHT_QUANTUM) for ti in nt)
+        key = tuple([round((ti - tn) / h * WEIGHT_QUANTUM) for ti in nt])
         W = self._weight_cache.get(key)
         if W is None:
             if len(self._weight_cache) >= WEIGHT_CACHE_SIZE:
                 self._weight_cache.pop(next(iter(self._weight_cache)))
-            W = self._weight_cache[key] = self._fit_weights(np.array(key) / WEIGHT_QUANTUM)
+            W = self._weight_cache[key] = self._fit_weights(
+                np.array([k / WEIGHT_QUANTUM for k in key]))
         return W, h
 
     def _fit_weights(self, x):
         n = x.size
         deg = min(DERIV_DEGREE, n - 1)
         A = x[:, None] ** self._powers[:deg + 1]
-        _, sol, info = _dposv(A.T @ A, A.T)
+        _, sol, info = _dposv(A.T.dot(A), A.T)
         if info:                                     # (not positive definite: never seen)
             sol = np.linalg.lstsq(A, np.eye(n), rcond=None)[0]
         W = np.zeros((2, n))
@@ -387,8 +394,8 @@ class StateSpaceStepper:
             b = self._bounds
             rest = bool(np.all(self._hi - self._lo <= REST_TOL * (b.q if b else 1.0)))
             if rest:
-                rb = self._rmax_b if b else np.ones(3)
-                ab = self._amax_b if b else np.ones(3)
+                rb = self._rmax_b if b else (1.0, 1.0, 1.0)
+                ab = self._amax_b if b else (1.0, 1.0, 1.0)
                 rest = all(abs(r[m]) <= REST_TOL * rb[m] and abs(a[m]) <= REST_TOL * ab[m]
                            for m in range(3))
             self._start = rest

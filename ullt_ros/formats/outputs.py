@@ -23,6 +23,7 @@ If the node dies (SIGKILL), the commit pipe reaches end-of-file: the process wri
 been committed, flushes the chunk and leaves the bag unfinalized, as a killed recorder would
 (recoverable, and reported as such), closes the .rrd and exits. It ignores SIGINT (a terminal's
 Ctrl-C reaches the whole process group: the node decides) and finalizes on SIGTERM.
+Its allocator is tuned and trimmed every second (``allocator``): resident memory stays flat.
 """
 from __future__ import annotations
 
@@ -37,6 +38,7 @@ import time
 from collections import Counter
 from dataclasses import asdict, dataclass, field
 
+from ullt_ros.formats import allocator
 from ullt_ros.formats.ring import Ring, create_memory
 
 __all__ = ["Outputs", "OutputStatus", "RerunConfig", "StageTimes", "BAG", "RERUN",
@@ -50,6 +52,8 @@ NICE = 10                                # the output process yields the CPU to 
 _COMMIT_BYTES = 256 * 1024
 BAG_CHUNK = 4 * 1024 * 1024              # chunks are cut by the 1 s flush (few chunk indexes)
 _STATUS_PERIOD = 1.0
+#: Rerun's allocator (mimalloc) returns freed pages at once, not after a delay (flat RSS)
+_CHILD_ENV = {"MIMALLOC_PURGE_DELAY": "0"}
 
 
 @dataclass(frozen=True)
@@ -104,7 +108,7 @@ class Outputs:
             self.proc = subprocess.Popen(
                 [sys.executable, "-m", "ullt_ros.formats.outputs", str(mem), str(r),
                  json.dumps(config)], pass_fds=(mem, r), stdin=subprocess.DEVNULL,
-                stdout=subprocess.PIPE)
+                stdout=subprocess.PIPE, env=dict(os.environ, **_CHILD_ENV))
         except Exception:
             os.close(self._wfd)
             raise
@@ -353,6 +357,7 @@ class _Server:
             self._to_rerun()
             self.rerun.tick()
         if time.monotonic() - self._status_t >= _STATUS_PERIOD:
+            allocator.trim()              # free heap back to the system (flat RSS)
             self.status()
 
     def finish(self, finalize: bool) -> None:
@@ -385,6 +390,7 @@ def serve(mem_fd: int, commit_fd: int, config: dict) -> int:
     """The output process: records from the ring to the bag and Rerun until CLOSE, SIGTERM
     or the end of the commit pipe (the node is gone)."""
     _yield_cpu(int(config.get("nice", NICE)))
+    allocator.tune()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     term = []
     signal.signal(signal.SIGTERM, lambda *_: term.append(True))

@@ -8,6 +8,8 @@ import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
+from ullt_ros.formats import allocator
+
 
 def make_executor():
     """rclpy's EventsExecutor (several times less overhead per message than the default
@@ -23,7 +25,9 @@ def make_executor():
 
 def spin_node(factory, args=None) -> None:
     """Create the node with ``factory()`` and spin it until shutdown (SIGINT/SIGTERM) or until
-    its ``done`` attribute becomes true; ``destroy_node`` always runs (it finalizes files)."""
+    its ``done`` attribute becomes true; ``destroy_node`` always runs (it finalizes files).
+    The allocator is tuned first (``allocator.tune``: flat resident memory over hours)."""
+    allocator.tune()
     rclpy.init(args=args)
     node = None
     try:
