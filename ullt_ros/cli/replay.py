@@ -24,6 +24,7 @@ import yaml
 from ullt_ros.ros import params as P
 from ullt_ros.core.conventions import CONVENTIONS
 from ullt_ros.estimation.estimator import MODES, LoadEstimator, RejectedSample
+from ullt_ros.estimation.source import SourceLock
 from ullt_ros.formats.bag_reader import BagReadError, read_bag, reindex
 from ullt_ros.formats.figures import write_figures
 from ullt_ros.formats.cdr import decode_kinematics
@@ -106,6 +107,7 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
     q = np.full((n, 3), np.nan)
     speed = np.full(n, np.nan)
     rejected: dict = {}
+    source = SourceLock(values["input_sources"])
     t0 = None
     used = 0
     last_report = time.monotonic()
@@ -118,6 +120,7 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
             rel = (sample.stamp_ns - t0) * 1e-9
             if (start is not None and rel < start) or (end is not None and rel > end):
                 continue
+            source.check(sample, rec.log_time_ns * 1e-9)     # as the node: arrival times
             out = pipe.process(sample)
         except RejectedSample as exc:
             rejected[exc.reason] = rejected.get(exc.reason, 0) + 1

@@ -49,6 +49,12 @@ class Window:
     rerun_frames: int | None = None
     rerun_dropped: int = 0
     fit_error: float | None = None
+    source: str | None = None             # frame_id of the source in use (None: all merged)
+
+
+#: samples behind the track in one window, as a share of those received, that tell of two
+#: interleaved sources (a single source reordered by the network stays far below)
+INTERLEAVED_SHARE = 0.1
 
 
 def build_status(w: Window) -> tuple[int, str, dict[str, str]]:
@@ -75,8 +81,14 @@ def build_status(w: Window) -> tuple[int, str, dict[str, str]]:
         problems.append((WARN, f"estimate not valid (status {w.last_status})"))
     many = {t: n for t, n in w.publishers.items() if n > 1}
     if many:
-        problems.append((WARN, "; ".join(f"{n} publishers on {t}: their samples are merged"
+        use = ("their samples are merged (input_sources all)" if w.source is None else
+               f"only the first source's samples are used (frame_id '{w.source}')")
+        problems.append((WARN, "; ".join(f"{n} publishers on {t}: {use}"
                                          for t, n in many.items())))
+    behind = d.get("rejected_out_of_order", 0) + d.get("rejected_repeated_stamp", 0)
+    if received and behind >= max(5, INTERLEAVED_SHARE * received):
+        problems.append((WARN, f"{behind} of {received} samples stamped behind the track: "
+                         "two sources interleave? (the first one's are used)"))
     if w.waiting_for_clock:
         problems.append((WARN, "use_sim_time is set but no /clock received: recorded log "
                          "times are the message stamps"))
@@ -98,6 +110,7 @@ def build_status(w: Window) -> tuple[int, str, dict[str, str]]:
         "estimator_status": "none" if w.last_status is None else str(w.last_status),
         "reduced_frequency": f"{w.k:.5g}",
         "locked": str(w.locked),
+        "source_frame_id": "(all merged)" if w.source is None else w.source,
     }
     for topic, n in w.publishers.items():
         kv[f"publishers {topic}"] = str(n)

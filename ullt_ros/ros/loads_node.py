@@ -36,6 +36,7 @@ from ullt_msgs.msg import WingKinematics, WingLoads, WingModel
 from ullt_ros.estimation.estimator import LoadEstimator
 from ullt_ros.estimation.outputs import Status
 from ullt_ros.estimation.sample import RejectedSample, Sample
+from ullt_ros.estimation.source import SourceLock
 from ullt_ros.formats.cdr import decode_kinematics
 from ullt_ros.formats.outputs import BAG, RERUN, Outputs, RerunConfig, StageTimes
 from ullt_ros.formats.messages import (BOOL_TYPE, DIAGNOSTICS_TYPE, JOINT_STATE_TYPE,
@@ -76,6 +77,7 @@ class LoadsNode(Node):
         self._warn_last: dict = {}
         self._pipeline: LoadsPipeline | None = None
         self._last_k = math.nan
+        self._source = SourceLock(self._values["input_sources"])
 
         self.loads_pub = self.create_publisher(WingLoads, "~/loads", 10)
         self.model_pub = self.create_publisher(WingModel, "~/model", LATCHED_QOS)
@@ -283,6 +285,8 @@ class LoadsNode(Node):
             return
         for p in changes:
             self._values[p.name] = P.coerce(p.name, p.value)
+            if p.name == "input_sources":
+                self._source = SourceLock(self._values["input_sources"])
         if any(P.BY_NAME[p.name].rebuild for p in changes):
             self._pipeline = None                  # answered MODEL_REBUILDING meanwhile
             self.model.rebuild(self._values, blocking=False)
@@ -342,6 +346,11 @@ class LoadsNode(Node):
             self._reject("undecodable", f"{key} message: {type(exc).__name__}: {exc}")
             return
         self._record(key, data, sample.stamp_ns)
+        try:
+            self._source.check(sample, t_in)
+        except RejectedSample as exc:              # another publisher's frame
+            self._reject(exc.reason, str(exc))
+            return
         self._process(sample, t_in)
 
     def _process(self, sample: Sample, t_in: float) -> None:
@@ -415,7 +424,8 @@ class LoadsNode(Node):
             and self._values["rerun_mode"] != "off" else None,
             rerun_dropped=out.dropped_rerun if out is not None else 0,
             fit_error=est.model.fit_error if est is not None and est.model is not None
-            else None)
+            else None,
+            source=None if self._source.policy == "all" else (self._source.frame_id or ""))
         self._diag_t0, self._diag_prev = now, Counter(self.counts)
         level, message, kv = D.build_status(window)
         st = DiagnosticStatus(name=f"{self.get_name()}: ULLT load estimator",

@@ -15,6 +15,7 @@ from ullt_ros.core.conventions import LESP_CRITICAL_PAPER
 from ullt_ros.core.geometry import PLANFORMS, Wing
 from ullt_ros.core.kinematics import MOTIONS
 from ullt_ros.estimation.estimator import MODES, EstimatorConfig
+from ullt_ros.estimation.source import POLICIES as SOURCE_POLICIES, RELEASE_AFTER
 from ullt_ros.pipeline import WrenchFrame
 
 
@@ -70,6 +71,11 @@ PARAMS = (
           "wrench frame"),
     Param("joint_states_topic", "", "sensor_msgs/JointState input topic ('' = off)",
           read_only=True),
+    Param("input_sources", "first", "first: only the first source's samples are used "
+          "(told by header frame_id; another frame is rejected as other_source until the "
+          f"first has been silent for {RELEASE_AFTER:g} s) | all: samples of every frame are "
+          "used",
+          choices=SOURCE_POLICIES),
     Param("heave_joint", "heave", "JointState name of the heave joint [m]"),
     Param("pitch_joint", "pitch", "JointState name of the pitch joint [rad]"),
     Param("flap_joint", "flap", "JointState name of the flap joint [rad]"),

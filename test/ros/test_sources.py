@@ -1,0 +1,139 @@
+"""Two publishers on the kinematics topic, over real DDS: only the first source is used.
+
+Publisher A (frame ``wing``) sends a heave motion; publisher B (frame ``sim_b``, a second
+simulator) sends another plausible motion on the same topic, its stamps 1 ms after A's.
+Asserted: the node answers only A's stamps, its loads equal those of a node fed A alone,
+B's samples are counted as ``other_source`` and /diagnostics names the two publishers and the
+source in use. With ``input_sources:=all`` the same stream is merged (B's stamps answered).
+"""
+from __future__ import annotations
+
+import math
+import os
+import time
+
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
+from rclpy.signals import SignalHandlerOptions
+from ullt_msgs.msg import WingKinematics, WingLoads
+
+from ullt_ros.ros.testing import (diag_values, ns_to_stamp, random_domain, ros_env,
+                                  spin_until, stamp_ns, start_loads_node)
+
+CHORD, K, U, H0 = 0.1, 0.4, 1.0, 0.05
+OMEGA = 2 * U * K / CHORD
+DT = 1.0 / 200.0
+RELIABLE = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
+FIELDS = ("lift_coefficient", "moment_coefficient", "thrust_coefficient", "lift",
+          "pitching_moment")
+
+
+def _kin(stamp: int, t: float, frame: str, h0: float, phase: float) -> bytes:
+    m = WingKinematics()
+    m.header.stamp = ns_to_stamp(stamp)
+    m.header.frame_id = frame
+    m.heave = h0 * math.cos(OMEGA * t + phase)
+    m.heave_rate = -h0 * OMEGA * math.sin(OMEGA * t + phase)
+    m.heave_accel = -h0 * OMEGA ** 2 * math.cos(OMEGA * t + phase)
+    m.pitch = m.flap = m.pitch_rate = m.flap_rate = m.pitch_accel = m.flap_accel = 0.0
+    m.freestream_speed = math.nan
+    m.pitch_pivot = math.nan
+    return bytes(serialize_message(m))
+
+
+@pytest.fixture(scope="module")
+def ros(tmp_path_factory):
+    domain = random_domain()
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node(f"sources_probe_{os.getpid()}", context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    node.until = lambda pred, timeout: spin_until(node, pred, timeout, executor=ex)
+    try:
+        yield node, ros_env(domain), tmp_path_factory.mktemp("sources_logs")
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
+@pytest.mark.timeout(240)
+def test_second_publisher_is_not_merged_in(ros):
+    node, env, logs = ros
+    names = {"two": ("src_two", "first"), "ref": ("src_ref", "first"),
+             "all": ("src_all", "all")}
+    procs, answers, diag, pubs = {}, {k: {} for k in names}, {k: [] for k in names}, {}
+    t0 = time.time_ns()
+    n = int(4 * 2 * math.pi / OMEGA / DT)                        # four cycles
+    a_stamps = [t0 + int(round(i * DT * 1e9)) for i in range(n)]
+    b_stamps = [s + 1_000_000 for s in a_stamps]
+    try:
+        for key, (name, policy) in names.items():
+            procs[key] = start_loads_node(
+                name, env, logs, "-p", f"default_speed:={U}", "-p", "diagnostics_period:=0.5",
+                "-p", "estimator_mode:=state_space", "-p", f"input_sources:={policy}",
+                depth=10000)
+
+        def on_diag(msg):
+            for key, (name, _) in names.items():
+                d = diag_values(msg, name)
+                if d is not None:
+                    diag[key].append(d)
+        node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, RELIABLE)
+        for key, (name, _) in names.items():
+            assert procs[key].wait_log("ready:", 60), procs[key].log()[-3000:]
+            node.create_subscription(WingLoads, f"/{name}/loads",
+                                     lambda m, k=key: answers[k].setdefault(
+                                         stamp_ns(m.header.stamp), m), RELIABLE)
+            topic = f"/{name}/kinematics"
+            pubs[key] = [node.create_publisher(WingKinematics, topic, RELIABLE)]
+            if key != "ref":                                     # the second simulator
+                pubs[key].append(node.create_publisher(WingKinematics, topic, RELIABLE))
+        assert node.until(lambda: all(p.get_subscription_count() for ps in pubs.values()
+                                      for p in ps), 30)
+        for i, (sa, sb) in enumerate(zip(a_stamps, b_stamps)):
+            t = i * DT
+            a = _kin(sa, t, "wing", H0, 0.0)
+            b = _kin(sb, t + 1e-3, "sim_b", 2 * H0, 1.0)         # another motion, plausible
+            for ps in pubs.values():
+                ps[0].publish(a)
+                if len(ps) > 1:
+                    ps[1].publish(b)
+            if i % 50 == 0:
+                node.until(lambda: False, 0.002)
+        assert node.until(lambda: all(a_stamps[-1] in answers[k] for k in names), 60), \
+            {k: len(v) for k, v in answers.items()}
+        node.until(lambda: all(len(d) > 2 for d in diag.values()), 10)
+    finally:
+        for p in procs.values():
+            p.stop()
+    two, ref, merged = answers["two"], answers["ref"], answers["all"]
+    # only A's samples are answered; B's are rejected as another source's
+    assert not any(s in two for s in b_stamps)
+    missing = [i for i, s in enumerate(a_stamps) if s not in two]
+    assert len(missing) <= 0.05 * n, missing
+    msgs = [d["_message"] for d in diag["two"]]
+    assert any("other_source" in m and "2 publishers" in m and
+               "only the first source's samples are used (frame_id 'wing')" in m
+               for m in msgs), msgs
+    assert diag["two"][-1]["source_frame_id"] == "wing"
+    # ... and the loads are those of a node fed A alone
+    n_valid = 0
+    for s in a_stamps:
+        if s in two and s in ref:
+            assert two[s].valid == ref[s].valid
+            if two[s].valid:
+                n_valid += 1
+                for f in FIELDS:
+                    assert getattr(two[s], f) == pytest.approx(getattr(ref[s], f), rel=1e-9,
+                                                               abs=1e-12), f
+    assert n_valid > 0.5 * n
+    # input_sources:=all merges them: B's stamps are answered too
+    assert sum(s in merged for s in b_stamps) >= 0.25 * n
+    assert diag["all"][-1]["source_frame_id"] == "(all merged)"
+    assert any("their samples are merged" in d["_message"] for d in diag["all"])

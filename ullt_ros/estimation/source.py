@@ -1,0 +1,59 @@
+"""One source of kinematics at a time: a second publisher's samples are not merged in.
+
+Two simulators (or a simulator and a replay) publishing on the same topic would otherwise
+hand the estimator an interleaving of two motions, whose derivatives and fits mean nothing.
+A ROS subscriber cannot tell the writer of a message under rclpy's EventsExecutor (no message
+info), so a source is told by what the samples carry:
+
+* ``frame_id`` (the header's): the first sample's frame is the source; samples of another
+  frame are rejected (``other_source``) while it keeps publishing. When it has been silent
+  for ``release_after`` seconds (arrival time) the lock is released, and the next sample's
+  frame becomes the source (a restarted simulator with another frame is taken up).
+* two sources with the same frame: their stamps interleave (out of order, repeated or
+  jumping). The estimator rejects the samples behind its track (``out_of_order``,
+  ``repeated_stamp``) and holds, then forgets, those ahead (a stamp jump it does not follow),
+  so it stays on the first source; ``interleaved`` counts such samples while more than one
+  publisher is known, for the diagnostics.
+
+``policy="all"`` turns the frame lock off (samples of any frame are used).
+"""
+from __future__ import annotations
+
+import math
+
+from ullt_ros.estimation.sample import RejectedSample, Sample
+
+__all__ = ["SourceLock", "POLICIES", "RELEASE_AFTER"]
+
+POLICIES = ("first", "all")
+RELEASE_AFTER = 2.0            # s of silence of the locked source before another is taken
+
+
+class SourceLock:
+    """The source whose samples are used (see the module docstring)."""
+
+    def __init__(self, policy: str = "first", release_after: float = RELEASE_AFTER):
+        if policy not in POLICIES:
+            raise ValueError(f"source policy must be one of {', '.join(POLICIES)}")
+        self.policy = policy
+        self.release_after = float(release_after)
+        self.frame_id: str | None = None     # the locked source's frame (None: not locked)
+        self.other: str | None = None        # the last other frame seen
+        self.rejected = 0                    # samples rejected as another source's
+        self._last_seen = -math.inf
+
+    def check(self, sample: Sample, now: float) -> None:
+        """Raise ``RejectedSample('other_source')`` if ``sample`` (arrived at ``now`` [s],
+        monotonic) is not the locked source's; otherwise note it."""
+        if self.policy == "all":
+            return
+        frame = sample.frame_id
+        if self.frame_id is None or now - self._last_seen > self.release_after:
+            self.frame_id = frame
+        elif frame != self.frame_id:
+            self.other = frame
+            self.rejected += 1
+            raise RejectedSample(
+                "other_source", f"frame_id '{frame}' is not the source in use "
+                f"('{self.frame_id}'): a second publisher? (input_sources:=all merges them)")
+        self._last_seen = now
