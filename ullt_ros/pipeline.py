@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
 
 from ullt_ros.estimation.estimator import LoadEstimate, LoadEstimator
 from ullt_ros.estimation.sample import NS_PER_S, Sample
@@ -40,11 +39,13 @@ def wing_wrench(e: LoadEstimate, reference=(0.0, 0.0, 0.0)):
     qS = 0.5 * info.density * e.speed * e.speed * info.area
     s = 0.5 * info.span
     eta_w = info.weights * info.stations
-    roll = qS * s * float(eta_w @ e.cl)
-    yaw = -qS * s * float(eta_w @ e.ct)
-    F = np.array([e.thrust, 0.0, e.lift])
-    T = np.array([roll, -e.moment, yaw]) - np.cross(np.asarray(reference, dtype=float), F)
-    return tuple(F.tolist()), tuple(T.tolist())
+    roll = qS * s * float(eta_w.dot(e.cl))
+    yaw = -qS * s * float(eta_w.dot(e.ct))
+    fx, fy, fz = float(e.thrust), 0.0, float(e.lift)
+    rx, ry, rz = (float(c) for c in reference)
+    # torque - reference x force, in scalars (np.cross costs ~60 us on 3-vectors)
+    return (fx, fy, fz), (roll - (ry * fz - rz * fy), -e.moment - (rz * fx - rx * fz),
+                          yaw - (rx * fy - ry * fx))
 
 
 @dataclass(frozen=True)
