@@ -18,6 +18,7 @@ __all__ = ["Kinematics", "decode_kinematics", "encode_loads", "encode_wrench", "
            "LOADS_ARRAYS"]
 
 _ENCAPSULATION = b"\x00\x01\x00\x00"         # CDR little endian, no options
+_F8, _U8 = np.dtype("<f8"), np.dtype(np.uint8)
 _KIN_FIELDS = ("freestream_speed", "heave", "pitch", "flap", "heave_rate", "pitch_rate",
                "flap_rate", "heave_accel", "pitch_accel", "flap_accel", "pitch_pivot")
 _KIN_VALUES = struct.Struct("<11d")
@@ -143,9 +144,9 @@ def encode_loads(sec: int, nanosec: int, frame_id: str, *, mode: int, scalars, a
                  lev_flags, lev_warning: bool, status: int, valid: bool) -> bytes:
     """Serialize a ullt_msgs/WingLoads: ``scalars`` are the values of ``LOADS_SCALARS`` in
     order, ``arrays`` float sequences in the order of ``LOADS_ARRAYS``."""
-    arrays = [np.asarray(a, dtype="<f8") for a in arrays]
-    flags = np.asarray(lev_flags, dtype=np.uint8)
-    key = (frame_id, tuple(a.size for a in arrays), flags.size)
+    arrays = [np.asarray(a, dtype=_F8) for a in arrays]
+    flags = np.asarray(lev_flags, dtype=_U8)
+    key = (frame_id, tuple([a.size for a in arrays]), flags.size)
     lay = _LAYOUTS.get(key)
     if lay is None:
         if len(_LAYOUTS) > 256:
@@ -181,14 +182,23 @@ def encode_model(sec: int, nanosec: int, frame_id: str, *, mode: int, planform: 
     return b"".join(b.parts)
 
 
-_WRENCH = struct.Struct("<6d")
+_WRENCH: dict[str, struct.Struct] = {}      # frame_id -> the whole message's layout
+
+
+def _wrench_layout(frame_id: str) -> struct.Struct:
+    """``struct`` of a WrenchStamped with this frame: stamp, frame_id (fixed bytes), padding,
+    six doubles (the encapsulation header is prepended by ``encode_wrench``)."""
+    name = frame_id.encode() + b"\x00"
+    body = 8 + 4 + len(name)                       # stamp, string length, string
+    pad = -body % 8
+    if len(_WRENCH) > 256:
+        _WRENCH.clear()
+    st = _WRENCH[frame_id] = struct.Struct(f"<iII{len(name)}s{pad}x6d")
+    return st
 
 
 def encode_wrench(sec: int, nanosec: int, frame_id: str, force, torque) -> bytes:
     """Serialize a geometry_msgs/WrenchStamped."""
-    b = _Buf()
-    b.add(_STAMP.pack(sec, nanosec))
-    b.string(frame_id)
-    b.align(8)
-    b.add(_WRENCH.pack(*force, *torque))
-    return b"".join(b.parts)
+    st = _WRENCH.get(frame_id) or _wrench_layout(frame_id)
+    name = frame_id.encode() + b"\x00"
+    return _ENCAPSULATION + st.pack(sec, nanosec, len(name), name, *force, *torque)
