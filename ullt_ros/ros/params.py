@@ -7,7 +7,7 @@ mapping into the wing and ``EstimatorConfig`` the core needs.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -17,6 +17,10 @@ from ullt_ros.core.kinematics import MOTIONS
 from ullt_ros.estimation.estimator import MODES, EstimatorConfig
 from ullt_ros.estimation.source import POLICIES as SOURCE_POLICIES, RELEASE_AFTER
 from ullt_ros.pipeline import WrenchFrame
+
+_CFG = {f.name: f.default for f in fields(EstimatorConfig)}
+_BOUNDS = ("max_heave_chords", "max_heave_spans", "max_pitch", "max_flap", "max_heave_rate",
+           "max_pitch_rate", "max_reduced_frequency", "max_speed")
 
 
 @dataclass(frozen=True)
@@ -62,6 +66,24 @@ PARAMS = (
     Param("lesp_critical", LESP_CRITICAL_PAPER, "critical LESP for the LEV flags", 1e-4, 10.0),
     Param("lesp_limited_suction", False, "thrust with the leading-edge suction above "
           "lesp_critical not realised (LEV); the loss is reported in thrust_loss_coefficient"),
+    # plausibility bounds (docs/estimation.md section 4): samples outside are rejected as
+    # implausible; defaults are EstimatorConfig's
+    Param("max_heave_chords", _CFG["max_heave_chords"], "|heave| bound in mean chords (the "
+          "larger of this and max_heave_spans applies)", 0.1, 1e4, rebuild=True),
+    Param("max_heave_spans", _CFG["max_heave_spans"], "|heave| bound in spans", 0.01, 1e3,
+          rebuild=True),
+    Param("max_pitch", _CFG["max_pitch"], "|pitch| bound [rad]", 1e-3, math.pi, rebuild=True),
+    Param("max_flap", _CFG["max_flap"], "|flap| bound [rad]", 1e-3, math.pi, rebuild=True),
+    Param("max_heave_rate", _CFG["max_heave_rate"], "|heave rate| bound, in U (also the flap "
+          "tip's speed)", 0.01, 1e3, rebuild=True),
+    Param("max_pitch_rate", _CFG["max_pitch_rate"], "|pitch rate| bound, in 2U/cbar (reduced "
+          "pitch rate)", 0.01, 1e3, rebuild=True),
+    Param("max_reduced_frequency", _CFG["max_reduced_frequency"], "accelerations are bounded "
+          "by the rate bound x this x 2U/cbar", 0.01, 1e3, rebuild=True),
+    Param("max_speed", _CFG["max_speed"], "freestream speed bound U [m/s]", 1e-3, 1e4,
+          rebuild=True),
+    Param("max_gap", 0.0, "stamp jump [s] beyond which the estimator resynchronises (0 = "
+          "adaptive, from the stamp intervals seen)", 0.0, 3600.0, rebuild=True),
     # interfaces
     Param("frame_id", "wing", "frame of the outputs when the input header has none"),
     Param("wrench_frame_id", "", "frame of ~/wrench ('' = the loads' frame); body axes "
@@ -230,4 +252,6 @@ def estimator_config(values: dict) -> EstimatorConfig:
         n_stations=int(values["n_stations"]), mode=values["estimator_mode"],
         n_harmonics=int(values["n_harmonics"]), window_cycles=float(values["window_cycles"]),
         k_max=float(values["k_max"]), min_speed=max(float(values["min_speed"]), 1e-12),
-        lesp_limited_suction=bool(values["lesp_limited_suction"]))
+        lesp_limited_suction=bool(values["lesp_limited_suction"]),
+        **{k: float(values[k]) for k in _BOUNDS},
+        max_gap=float(values["max_gap"]) or None)
