@@ -245,6 +245,7 @@ def wrench_frame(values: dict) -> WrenchFrame:
 
 
 def estimator_config(values: dict) -> EstimatorConfig:
+    bounds: dict = {k: float(values[k]) for k in _BOUNDS}
     return EstimatorConfig(
         build_wing(values), density=float(values["density"]),
         speed=float(values["default_speed"]), pivot=float(values["pitch_pivot"]),
@@ -253,5 +254,5 @@ def estimator_config(values: dict) -> EstimatorConfig:
         n_harmonics=int(values["n_harmonics"]), window_cycles=float(values["window_cycles"]),
         k_max=float(values["k_max"]), min_speed=max(float(values["min_speed"]), 1e-12),
         lesp_limited_suction=bool(values["lesp_limited_suction"]),
-        **{k: float(values[k]) for k in _BOUNDS},
+        **bounds,
         max_gap=float(values["max_gap"]) or None)
