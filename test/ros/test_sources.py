@@ -1,7 +1,8 @@
 """Two publishers on the kinematics topic, over real DDS: only the first source is used.
 
-Publisher A (frame ``wing``) sends a heave motion; publisher B (frame ``sim_b``, a second
-simulator) sends another plausible motion on the same topic, its stamps 1 ms after A's.
+Publisher A (frame ``wing``) sends a heave motion, alone for its first 20 samples; publisher
+B (frame ``sim_b``, a second simulator) then sends another plausible motion on the same
+topic, its stamps 1 ms after A's.
 Asserted: the node answers only A's stamps, its loads equal those of a node fed A alone,
 B's samples are counted as ``other_source`` and /diagnostics names the two publishers and the
 source in use. With ``input_sources:=all`` the same stream is merged (B's stamps answered).
@@ -96,18 +97,24 @@ def test_second_publisher_is_not_merged_in(ros):
                 pubs[key].append(node.create_publisher(WingKinematics, topic, RELIABLE))
         assert node.until(lambda: all(p.get_subscription_count() for ps in pubs.values()
                                       for p in ps), 30)
+        lead = 20                               # A alone first: it is the first source
         for i, (sa, sb) in enumerate(zip(a_stamps, b_stamps)):
             t = i * DT
             a = _kin(sa, t, "wing", H0, 0.0)
             b = _kin(sb, t + 1e-3, "sim_b", 2 * H0, 1.0)         # another motion, plausible
             for ps in pubs.values():
                 ps[0].publish(a)
-                if len(ps) > 1:
+                if len(ps) > 1 and i >= lead:
                     ps[1].publish(b)
+            if i == lead - 1:                   # ... answered before the second one starts
+                assert node.until(lambda: all(any(x in answers[k] for x in a_stamps[:lead])
+                                              for k in names), 30), procs["two"].log()[-2000:]
             if i % 50 == 0:
                 node.until(lambda: False, 0.002)
-        assert node.until(lambda: all(a_stamps[-1] in answers[k] for k in names), 60), \
+        assert node.until(lambda: a_stamps[-1] in answers["two"]
+                          and a_stamps[-1] in answers["ref"], 60), \
             {k: len(v) for k, v in answers.items()}
+        node.until(lambda: b_stamps[-1] in answers["all"], 10)  # merged: may reject some
         node.until(lambda: all(len(d) > 2 for d in diag.values()), 10)
     finally:
         for p in procs.values():
@@ -134,6 +141,6 @@ def test_second_publisher_is_not_merged_in(ros):
                                                                abs=1e-12), f
     assert n_valid > 0.5 * n
     # input_sources:=all merges them: B's stamps are answered too
-    assert sum(s in merged for s in b_stamps) >= 0.25 * n
+    assert sum(s in merged for s in b_stamps) >= 0.25 * (n - lead)
     assert diag["all"][-1]["source_frame_id"] == "(all merged)"
     assert any("their samples are merged" in d["_message"] for d in diag["all"])
