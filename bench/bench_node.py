@@ -48,6 +48,7 @@ from ullt_msgs.msg import WingLoads  # noqa: E402
 import ullt_ros.ros.testing as H  # noqa: E402
 
 TARGET_RATIO = 1.5            # node p99 / relay p99
+BUSY_SHARE = 0.7              # of one core: above it, queueing delays grow without bound
 LEAD_IN = 3.0                 # s of sim samples while DDS matching completes
 STAGES = ("decode_other", "estimate_encode", "publish", "record_enqueue", "rerun_enqueue")
 
@@ -355,16 +356,29 @@ def print_tables(results, args):
     print("\ncallback profile of loads_node (profile:=true; mean us per sample over the "
           "last diagnostics window of the row)")
     print(f"{'machine':10s} {'rate/s':>6s} {'outputs':>7s} | " + " ".join(
-        f"{s:>15s}" for s in STAGES) + f" {'callback total':>15s}")
+        f"{s:>15s}" for s in STAGES) + f" {'callback total':>15s} {'core share':>10s} "
+        f"{'budget us':>9s}")
     for r in results:
         pr = r["profile"]
+        total = float(pr["latency"])
+        share, budget = core_budget(total, r["rate"])
         print(f"{r['state'][:10]:10s} {r['rate']:6.0f} {'on' if r['outputs'] else 'off':>7s} | "
               + " ".join(f"{float(pr[s]):15.1f}" for s in STAGES)
-              + f" {float(pr['latency']):15.1f}")
+              + f" {total:15.1f} {share:9.0%} {budget:9.0f}"
+              + ("" if share <= BUSY_SHARE else "  over budget"))
     print("  decode_other = callback total - the stages measured (decode, counters, bookkeeping)")
+    print(f"  core share = callback total x rate (one executor thread); budget = the callback "
+          f"that keeps it at {BUSY_SHARE:.0%} of a core, what meeting the targets needs (above "
+          f"it, the input queue grows: loss with best effort, latency with reliable QoS)")
     split = in_process_profile()
     print("in-process split of the same sample path (this process, 3000 samples): "
           + ", ".join(f"{k} {v:.1f} us" for k, v in split.items()))
+
+
+def core_budget(callback_us: float, rate: float) -> tuple[float, float]:
+    """(share of one core the callback takes at ``rate`` samples/s, the callback [us] that
+    would take ``BUSY_SHARE`` of it)."""
+    return callback_us * 1e-6 * rate, BUSY_SHARE / rate * 1e6
 
 
 if __name__ == "__main__":
