@@ -1,9 +1,9 @@
 """A hostile barrage through the real node over DDS, as the field meets it.
 
 At least 2,000 generated hostile samples (finite extremes, NaN and infinities, stamp jumps
-both ways, nanosec >= 1e9, bursts, a second interleaved source, wrong JointState lengths and
-missing joints, raw garbage bytes on both input topics) are interleaved with a clean stream and
-sent to ``loads_node``. Then, after a stamp gap longer than the node's ``max_gap``, a clean
+both ways, nanosec >= 1e9, bursts, a second interleaved source (another frame or the same),
+wrong JointState lengths and missing joints, raw garbage bytes on both input topics) are
+interleaved with a clean stream and sent to ``loads_node``. Then, after a stamp gap longer than the node's ``max_gap``, a clean
 stream follows; the same clean stream goes to a fresh node. Asserted: the node survives, no
 loads message flagged valid carries a non-finite or implausible number, and after the barrage
 its loads equal the fresh node's.
@@ -92,8 +92,9 @@ def _barrage(rng, t0_ns: int, i0: int):
                 msg = ("kin", _kin(s, t, nanosec=1_000_000_000 + int(rng.integers(0, 1e9))))
             elif kind == 8:                                   # a burst: 20 µs apart
                 msg = ("kin", _kin(s + 20_000 * int(rng.integers(1, 5)), t + 2e-5))
-            elif kind == 9:                                   # a second source, offset
-                msg = ("kin", _kin(j - 300_000_000, t - 0.3, frame="other_wing"))
+            elif kind == 9:                   # a second source, offset: another frame or
+                frame = "other_wing" if rng.integers(2) else "wing"      # the same one
+                msg = ("kin", _kin(j - 300_000_000, t - 0.3, frame=frame))
             elif kind == 10:                                  # garbage bytes (*)
                 msg = ("kin", bytes(rng.integers(0, 256, int(rng.integers(1, 200)),
                                                  dtype=np.uint8)))
