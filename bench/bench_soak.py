@@ -27,18 +27,6 @@ from pathlib import Path
 import numpy as np
 
 
-def memory_mb(pid: int) -> tuple[float, float]:
-    """(RSS, RssAnon + RssShmem) of a process [MB] (Linux /proc): the second is where a leak
-    grows; file-backed pages (library code) come and go with the kernel's reclaim."""
-    kb = {}
-    with open(f"/proc/{pid}/status") as f:
-        for line in f:
-            key, _, value = line.partition(":")
-            if key in ("VmRSS", "RssAnon", "RssShmem"):
-                kb[key] = int(value.split()[0])
-    return kb["VmRSS"] / 1e3, (kb["RssAnon"] + kb["RssShmem"]) / 1e3
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--minutes", type=float, default=3.0, help="measured minutes")
@@ -124,7 +112,7 @@ def main() -> None:
         next_print = 0.0
         while time.monotonic() - t0 < args.minutes * 60:
             t.append(time.monotonic() - t0)
-            rss.append(memory_mb(node_ps.pid) + memory_mb(out_ps.pid))
+            rss.append(T.memory_mb(node_ps.pid) + T.memory_mb(out_ps.pid))
             if t[-1] >= next_print:
                 next_print += 60.0
                 print(f"{t[-1]:7.0f} {rss[-1][0]:8.2f} {rss[-1][2]:10.2f} {len(stamps):9d} "

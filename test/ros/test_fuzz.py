@@ -3,10 +3,10 @@
 At least 2,000 generated hostile samples (finite extremes, NaN and infinities, stamp jumps
 both ways, nanosec >= 1e9, bursts, a second interleaved source (another frame or the same),
 wrong JointState lengths and missing joints, raw garbage bytes on both input topics) are
-interleaved with a clean stream and sent to ``loads_node``. Then, after a stamp gap longer than the node's ``max_gap``, a clean
-stream follows; the same clean stream goes to a fresh node. Asserted: the node survives, no
-loads message flagged valid carries a non-finite or implausible number, and after the barrage
-its loads equal the fresh node's.
+interleaved with a clean stream and sent to ``loads_node``. Then, after a stamp gap longer
+than the node's ``max_gap``, a clean stream follows; the same clean stream goes to a fresh
+node. Asserted: the node survives, no loads message flagged valid carries a non-finite or
+implausible number, and after the barrage its loads equal the fresh node's.
 """
 from __future__ import annotations
 

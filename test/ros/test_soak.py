@@ -30,8 +30,8 @@ import time
 import numpy as np
 import pytest
 
-from ullt_ros.ros.testing import DEPTH, Proc, diag_values, node_argv, random_domain, \
-    rerun_cli, ros_env, sim_argv
+from ullt_ros.ros.testing import DEPTH, Proc, diag_values, memory_mb, node_argv, \
+    random_domain, rerun_cli, ros_env, sim_argv
 
 RATE = 1000.0
 WARM_UP = 30.0              # s before the first RSS sample
@@ -44,17 +44,6 @@ SLOPE_LIMIT = 0.2           # MB/min
 def slope_mb_per_min(t, mb) -> float:
     """Least-squares slope [MB/min] of memory samples [MB] at times t [s]."""
     return float(np.polyfit(np.asarray(t, float) / 60.0, np.asarray(mb, float), 1)[0])
-
-
-def memory_mb(pid: int) -> tuple[float, float]:
-    """(RSS, RssAnon + RssShmem) of a process [MB] (Linux /proc)."""
-    kb = {}
-    with open(f"/proc/{pid}/status") as f:
-        for line in f:
-            key, _, value = line.partition(":")
-            if key in ("VmRSS", "RssAnon", "RssShmem"):
-                kb[key] = int(value.split()[0])
-    return kb["VmRSS"] / 1e3, (kb["RssAnon"] + kb["RssShmem"]) / 1e3
 
 
 @pytest.mark.timeout(int(WARM_UP + MEASURE + 150))

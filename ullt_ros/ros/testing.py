@@ -28,6 +28,18 @@ def random_domain() -> int:
     return random.SystemRandom().randint(1, 100)
 
 
+def memory_mb(pid: int) -> tuple[float, float]:
+    """(RSS, RssAnon + RssShmem) of a process [MB] (Linux /proc): the second is where a leak
+    grows; file-backed pages (library code) come and go with the kernel's reclaim."""
+    kb = {}
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            key, _, value = line.partition(":")
+            if key in ("VmRSS", "RssAnon", "RssShmem"):
+                kb[key] = int(value.split()[0])
+    return kb["VmRSS"] / 1e3, (kb["RssAnon"] + kb["RssShmem"]) / 1e3
+
+
 def ros_env(domain: int) -> dict:
     env = dict(os.environ)
     env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
