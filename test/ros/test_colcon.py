@@ -65,10 +65,8 @@ PYTEST_SUBSET = ["test/core/test_theodorsen.py", "-m", "not ros"]
 def _tool(name: str) -> str:
     path = BIN / name
     if not path.is_file():
-        msg = f"{path} missing: run tools/setup.sh (tools/requirements.txt pins colcon and rosdep)"
-        if os.environ.get("CI"):
-            pytest.fail(msg)
-        pytest.skip(msg)
+        pytest.fail(f"{path} missing: run tools/setup.sh (tools/requirements.txt pins colcon "
+                    "and rosdep)")
     return str(path)
 
 

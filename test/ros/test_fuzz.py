@@ -16,16 +16,13 @@ import time
 
 import numpy as np
 import pytest
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from ullt_msgs.msg import WingKinematics, WingLoads
 
-from ullt_ros.ros.testing import (ns_to_stamp, random_domain, reliable, ros_env, spin_until,
-                                  stamp_ns, start_loads_node)
+from ullt_ros.ros.testing import (ns_to_stamp, probe_node, reliable, stamp_ns,
+                                  start_loads_node)
 
 CHORD, K, U, H0 = 0.1, 0.4, 1.0, 0.05          # paper wing, heave h0* = 0.5, U = 1 m/s
 OMEGA = 2 * U * K / CHORD
@@ -122,19 +119,8 @@ def _clean(t0_ns: int, i0: int, n: int):
 
 @pytest.fixture(scope="module")
 def ros(tmp_path_factory):
-    domain = random_domain()
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node(f"fuzz_probe_{os.getpid()}", context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
-    node.until = lambda pred, timeout: spin_until(node, pred, timeout, executor=ex)
-    try:
-        yield node, ros_env(domain), tmp_path_factory.mktemp("fuzz_logs")
-    finally:
-        ex.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=ctx)
+    with probe_node("fuzz_probe") as (node, env):
+        yield node, env, tmp_path_factory.mktemp("fuzz_logs")
 
 
 def _send(node, pubs, msgs, answers, expect_at_least):

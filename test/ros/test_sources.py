@@ -10,20 +10,16 @@ source in use. With ``input_sources:=all`` the same stream is merged (B's stamps
 from __future__ import annotations
 
 import math
-import os
 import time
 
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
-from rclpy.signals import SignalHandlerOptions
 from ullt_msgs.msg import WingKinematics, WingLoads
 
-from ullt_ros.ros.testing import (diag_values, ns_to_stamp, random_domain, ros_env,
-                                  spin_until, stamp_ns, start_loads_node)
+from ullt_ros.ros.testing import diag_values, ns_to_stamp, probe_node, stamp_ns, \
+    start_loads_node
 
 CHORD, K, U, H0 = 0.1, 0.4, 1.0, 0.05
 OMEGA = 2 * U * K / CHORD
@@ -48,19 +44,8 @@ def _kin(stamp: int, t: float, frame: str, h0: float, phase: float) -> bytes:
 
 @pytest.fixture(scope="module")
 def ros(tmp_path_factory):
-    domain = random_domain()
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node(f"sources_probe_{os.getpid()}", context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
-    node.until = lambda pred, timeout: spin_until(node, pred, timeout, executor=ex)
-    try:
-        yield node, ros_env(domain), tmp_path_factory.mktemp("sources_logs")
-    finally:
-        ex.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=ctx)
+    with probe_node("sources_probe") as (node, env):
+        yield node, env, tmp_path_factory.mktemp("sources_logs")
 
 
 @pytest.mark.timeout(240)

@@ -7,6 +7,7 @@ process started here is stopped by ``RosProcess.stop`` (and, as a last resort, a
 from __future__ import annotations
 
 import atexit
+import contextlib
 import math
 import os
 import random
@@ -299,3 +300,26 @@ LOADS_FIELDS = ("estimator_mode", "lift_coefficient", "moment_coefficient", "thr
                 "lev_flags", "lev_warning", "status", "valid")
 KIN_FIELDS = ("freestream_speed", "heave", "pitch", "flap", "heave_rate", "pitch_rate",
               "flap_rate", "heave_accel", "pitch_accel", "flap_accel", "pitch_pivot")
+
+
+@contextlib.contextmanager
+def probe_node(name: str):
+    """A probe node in its own context on a random ROS_DOMAIN_ID, spun by a
+    SingleThreadedExecutor; ``node.until(pred, timeout)`` spins until ``pred()``. Yields
+    (node, the environment for the processes under test)."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+    domain = random_domain()
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node(f"{name}_{os.getpid()}", context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    node.until = lambda pred, timeout: spin_until(node, pred, timeout, executor=ex)  # type: ignore[attr-defined]
+    try:
+        yield node, ros_env(domain)
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
