@@ -6,7 +6,8 @@ status describes the last window only, so it clears when the cause is gone:
 
 * ERROR: the model could not be built, the recording failed, or input arrived in the window
   but no valid estimate was published (other than while warming up or rebuilding);
-* WARN: samples were rejected or undecodable in the window, the estimate is not valid
+* WARN: samples were rejected or undecodable, or skipped because the node could not keep up
+  with its input, in the window, the estimate is not valid
   (warming up, rebuilding, unlocked ...), more than one publisher feeds the input, or
   ``use_sim_time`` is on and no /clock has arrived;
 * STALE: no input in the window;
@@ -50,6 +51,8 @@ class Window:
     rerun_dropped: int = 0
     fit_error: float | None = None
     source: str | None = None             # frame_id of the source in use (None: all merged)
+    input_busy: float = 0.0               # share of the last shedding window the callback took
+    input_step: int = 1                   # 1 sample in input_step processed (1: all)
 
 
 #: samples behind the track in one window, as a share of those received, that tell of two
@@ -75,6 +78,9 @@ def build_status(w: Window) -> tuple[int, str, dict[str, str]]:
                          f"estimate (status {w.last_status})"))
     if w.rebuilding:
         problems.append((WARN, "rebuilding the model"))
+    if d.get("skipped_overload"):
+        problems.append((WARN, f"over capacity: {d['skipped_overload']} samples skipped "
+                         "(recorded, not answered)"))
     if rejected:
         problems.append((WARN, "rejected " + ", ".join(f"{k} {v}" for k, v in rejected.items())))
     if received and w.last_status:
@@ -111,6 +117,8 @@ def build_status(w: Window) -> tuple[int, str, dict[str, str]]:
         "reduced_frequency": f"{w.k:.5g}",
         "locked": str(w.locked),
         "source_frame_id": "(all merged)" if w.source is None else w.source,
+        "input_busy": f"{w.input_busy:.2f}",
+        "input_step": str(w.input_step),
     }
     for topic, n in w.publishers.items():
         kv[f"publishers {topic}"] = str(n)

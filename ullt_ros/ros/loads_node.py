@@ -18,6 +18,7 @@ A thin adapter: parameters are ``ros.params.PARAMS``, the estimator lives in a
 from __future__ import annotations
 
 import math
+import struct
 import sys
 import time
 from collections import Counter, deque
@@ -36,6 +37,7 @@ from ullt_msgs.msg import WingKinematics, WingLoads, WingModel
 from ullt_ros.estimation.estimator import LoadEstimator
 from ullt_ros.estimation.outputs import Status
 from ullt_ros.estimation.sample import RejectedSample, Sample
+from ullt_ros.estimation.shedding import LoadShedder
 from ullt_ros.estimation.source import SourceLock
 from ullt_ros.formats.cdr import decode_kinematics
 from ullt_ros.formats.outputs import BAG, RERUN, Outputs, RerunConfig, StageTimes
@@ -61,6 +63,13 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
+_STAMP = struct.Struct("<iI")
+
+
+def _decode_kinematics(data: bytes) -> Sample:
+    return kinematics_sample(decode_kinematics(data))
+
+
 class LoadsNode(Node):
     """The ROS adapter: message bytes -> ``Sample`` -> ``LoadsPipeline`` -> message bytes."""
 
@@ -78,10 +87,17 @@ class LoadsNode(Node):
         self._pipeline: LoadsPipeline | None = None
         self._last_k = math.nan
         self._source = SourceLock(self._values["input_sources"])
+        self._shed = LoadShedder(max_behind=self._values["max_behind"])
+        self._sim_checked, self._sim_active = -math.inf, False
 
-        self.loads_pub = self.create_publisher(WingLoads, "~/loads", 10)
+        # the answers' history depth and reliability can be overridden (qos_overrides.*)
+        self.loads_pub = self.create_publisher(
+            WingLoads, "~/loads", 10,
+            qos_overriding_options=QoSOverridingOptions.with_default_policies())
         self.model_pub = self.create_publisher(WingModel, "~/model", LATCHED_QOS)
-        self.wrench_pub = self.create_publisher(WrenchStamped, "~/wrench", 10)
+        self.wrench_pub = self.create_publisher(
+            WrenchStamped, "~/wrench", 10,
+            qos_overriding_options=QoSOverridingOptions.with_default_policies())
         self.lev_pub = self.create_publisher(Bool, "~/lev_warning", LATCHED_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         qos = QoSOverridingOptions.with_default_policies()
@@ -201,12 +217,27 @@ class LoadsNode(Node):
         self._routes = {k: (tid, f & ~flag) for k, (tid, f) in self._routes.items()
                         if f & ~flag}
 
+    def _sim_time(self) -> bool:
+        """Whether the node clock is the simulated one (use_sim_time), read from the clock at
+        most every 0.1 s (asking rclpy costs µs on every recorded message)."""
+        now = time.monotonic()
+        if now - self._sim_checked >= 0.1:
+            self._sim_checked = now
+            self._sim_active = bool(getattr(self.get_clock(), "ros_time_is_active", False))
+        return self._sim_active
+
+    def _clock_ns(self) -> int:
+        """The node clock [ns]: the system time, or the simulated one (use_sim_time)."""
+        if not self._sim_time():
+            return time.time_ns()
+        return self.get_clock().now().nanoseconds
+
     def _log_time(self, stamp_ns: int | None) -> int:
         """Log time of a recorded message: the node clock, or the message stamp while a
         simulated clock has not started (use_sim_time without /clock gives 0)."""
-        clock = self.get_clock()
-        if not getattr(clock, "ros_time_is_active", False):   # ROS time is the system time
+        if not self._sim_time():                   # ROS time is the system time
             return time.time_ns()
+        clock = self.get_clock()
         now = clock.now().nanoseconds
         if now == 0 and stamp_ns is not None:
             return stamp_ns
@@ -287,6 +318,8 @@ class LoadsNode(Node):
             self._values[p.name] = P.coerce(p.name, p.value)
             if p.name == "input_sources":
                 self._source = SourceLock(self._values["input_sources"])
+            if p.name == "max_behind":
+                self._shed.max_behind = self._values["max_behind"]
         if any(P.BY_NAME[p.name].rebuild for p in changes):
             self._pipeline = None                  # answered MODEL_REBUILDING meanwhile
             self.model.rebuild(self._values, blocking=False)
@@ -324,13 +357,38 @@ class LoadsNode(Node):
         self._warn(reason, message)
 
     def _on_kinematics(self, data: bytes) -> None:
-        self._on_bytes(data, "kinematics", lambda d: kinematics_sample(decode_kinematics(d)))
+        self._admit(data, "kinematics", _decode_kinematics)
 
     def _on_joint_state(self, data: bytes) -> None:
         v = self._values
         joints = (v["heave_joint"], v["pitch_joint"], v["flap_joint"])
-        self._on_bytes(data, "joint_states",
-                       lambda d: joint_state_sample(deserialize_message(d, JointState), joints))
+        self._admit(data, "joint_states",
+                    lambda d: joint_state_sample(deserialize_message(d, JointState), joints))
+
+    def _admit(self, data: bytes, key: str, decode) -> None:
+        """Process the sample, or skip it while the callback cannot keep up with its input
+        (``LoadShedder``: the executor's queue of events would grow without bound). A
+        skipped sample is recorded and counted, never answered."""
+        t0 = time.monotonic()
+        shed = self._shed
+        try:
+            sec, nsec = _STAMP.unpack_from(data, 4)          # header.stamp, any CDR header
+            lag = (self._clock_ns() - sec * 1_000_000_000 - nsec) * 1e-9
+        except struct.error:
+            lag = math.nan
+        if shed.admit():
+            self._on_bytes(data, key, decode)
+        else:
+            self.counts["received"] += 1
+            self.counts["skipped_overload"] += 1
+            self._record(key, data)
+            if t0 - self._warn_last.get("overload", -math.inf) >= self._values["warn_throttle"]:
+                self._warn_last["overload"] = t0
+                self.get_logger().warning(
+                    f"the node cannot keep up with its input: processing 1 sample in "
+                    f"{shed.step} (the others recorded, not answered; "
+                    f"{self.counts['skipped_overload']} skipped so far)")
+        shed.done(t0, time.monotonic(), lag)
 
     def _on_bytes(self, data: bytes, key: str, decode) -> None:
         t_in = time.perf_counter()
@@ -425,7 +483,8 @@ class LoadsNode(Node):
             rerun_dropped=out.dropped_rerun if out is not None else 0,
             fit_error=est.model.fit_error if est is not None and est.model is not None
             else None,
-            source=None if self._source.policy == "all" else (self._source.frame_id or ""))
+            source=None if self._source.policy == "all" else (self._source.frame_id or ""),
+            input_busy=self._shed.busy, input_step=self._shed.step)
         self._diag_t0, self._diag_prev = now, Counter(self.counts)
         level, message, kv = D.build_status(window)
         st = DiagnosticStatus(name=f"{self.get_name()}: ULLT load estimator",
