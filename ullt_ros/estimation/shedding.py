@@ -3,10 +3,11 @@
 rclpy's events executor queues one event per arriving message and each event takes one
 message, so a callback slower than its input makes that queue grow without bound: memory
 grows, and the timers (``/diagnostics``) wait behind the queue. The cure is to make most of
-the events cheap: when the callback has been saturated for ``max_behind`` seconds, only every
-``step``-th sample is processed and the others are *skipped* (recorded, counted, not
-answered), with ``step`` doubled for every further saturated window and lowered by one for
-every window whose busy share, scaled to ``step - 1``, would still be below ``busy_low``.
+the events cheap: when the callback has been saturated for ``max_behind`` seconds, only a
+share ``kept`` of the samples, spread evenly, is processed and the others are *skipped*
+(recorded, counted, not answered). ``kept`` is multiplied by ``cut`` for every further
+saturated window and raised by ``regain`` (up to 1) for every window whose busy share,
+scaled to the raised ``kept``, would still be below ``busy_low``.
 
 A window counts as saturated when the callback took at least ``busy_high`` of it (the wall
 time in the callback plus the gaps shorter than ``gap`` between two callbacks: the
@@ -37,10 +38,12 @@ class LoadShedder:
     busy_low: float = 0.7        # room to spare below it
     wait_high: float = 0.05      # s a sample waited: saturated if half of a window's did
     baseline: float = 5.0        # s over which the smallest lag is the no-wait reference
-    max_step: int = 64
-    step: int = 1                # 1: every sample processed
+    cut: float = 0.8             # kept *= cut per saturated window
+    regain: float = 0.05         # kept += regain per window with room
+    min_kept: float = 1.0 / 64
+    kept: float = 1.0            # share of the samples processed (1: all)
     busy: float = 0.0            # share of the last window
-    _n: int = 0
+    _credit: float = 0.0
     _t0: float | None = None
     _last_end: float | None = None
     _busy_s: float = 0.0
@@ -53,8 +56,13 @@ class LoadShedder:
 
     def admit(self) -> bool:
         """Process this sample (True) or skip it (False)."""
-        self._n += 1
-        return self.step == 1 or self._n % self.step == 0
+        if self.kept >= 1.0:
+            return True
+        self._credit += self.kept
+        if self._credit >= 1.0:
+            self._credit -= 1.0
+            return True
+        return False
 
     def done(self, t0: float, t1: float, lag: float = math.nan) -> None:
         """Account one callback that ran from ``t0`` to ``t1``; ``lag`` [s] is its sample's
@@ -83,10 +91,10 @@ class LoadShedder:
         if self.busy >= self.busy_high or waited:
             self._saturated_s += span
             if self._saturated_s >= self.max_behind:
-                self.step = min(self.max_step, max(2, 2 * self.step))
+                self.kept = max(self.min_kept, self.kept * self.cut)
         else:
             self._saturated_s = 0.0
-            s = self.step
-            if s > 1 and self.busy * s / (s - 1) < self.busy_low:   # room at step - 1 too
-                self.step = s - 1
+            k = min(1.0, self.kept + self.regain)
+            if k > self.kept and self.busy * k / self.kept < self.busy_low:   # room there too
+                self.kept = k
         self._t0, self._busy_s, self._n_window, self._n_waited = t1, 0.0, 0, 0

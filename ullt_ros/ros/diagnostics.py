@@ -52,7 +52,7 @@ class Window:
     fit_error: float | None = None
     source: str | None = None             # frame_id of the source in use (None: all merged)
     input_busy: float = 0.0               # share of the last shedding window the callback took
-    input_step: int = 1                   # 1 sample in input_step processed (1: all)
+    input_kept: float = 1.0               # share of the input samples processed (1: all)
 
 
 #: samples behind the track in one window, as a share of those received, that tell of two
@@ -118,7 +118,7 @@ def build_status(w: Window) -> tuple[int, str, dict[str, str]]:
         "locked": str(w.locked),
         "source_frame_id": "(all merged)" if w.source is None else w.source,
         "input_busy": f"{w.input_busy:.2f}",
-        "input_step": str(w.input_step),
+        "input_kept": f"{w.input_kept:.3f}",
     }
     for topic, n in w.publishers.items():
         kv[f"publishers {topic}"] = str(n)

@@ -385,8 +385,8 @@ class LoadsNode(Node):
             if t0 - self._warn_last.get("overload", -math.inf) >= self._values["warn_throttle"]:
                 self._warn_last["overload"] = t0
                 self.get_logger().warning(
-                    f"the node cannot keep up with its input: processing 1 sample in "
-                    f"{shed.step} (the others recorded, not answered; "
+                    f"the node cannot keep up with its input: processing "
+                    f"{100 * shed.kept:.0f} % of the samples (the others recorded, not answered; "
                     f"{self.counts['skipped_overload']} skipped so far)")
         shed.done(t0, time.monotonic(), lag)
 
@@ -484,7 +484,7 @@ class LoadsNode(Node):
             fit_error=est.model.fit_error if est is not None and est.model is not None
             else None,
             source=None if self._source.policy == "all" else (self._source.frame_id or ""),
-            input_busy=self._shed.busy, input_step=self._shed.step)
+            input_busy=self._shed.busy, input_kept=self._shed.kept)
         self._diag_t0, self._diag_prev = now, Counter(self.counts)
         level, message, kv = D.build_status(window)
         st = DiagnosticStatus(name=f"{self.get_name()}: ULLT load estimator",

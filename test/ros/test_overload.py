@@ -1,0 +1,87 @@
+"""Overload: loads_node fed faster than it can answer, over real DDS, recording on.
+
+Before load shedding, a node slower than its input queued one executor event per message
+without bound: its memory grew ~12 MB/min at 3 kHz and /diagnostics stopped (the timer's
+event waited behind the queue). Now, fed at 4 kHz (reliable kinematics, depth 1000):
+
+* /diagnostics keeps arriving about once a second through the overload;
+* the node's resident memory stays flat (bounded growth, not a queue);
+* if it skipped samples, it said so: ``skipped_overload`` counted and the WARN "over
+  capacity" in /diagnostics (on a machine fast enough to keep up, nothing is skipped);
+* every kinematics sample received, skipped or not, is in the bag but those the recorder
+  itself said it dropped (``recording_dropped``: it cannot keep up either);
+* after SIGTERM the bag is finalized.
+"""
+from __future__ import annotations
+
+import signal
+import time
+
+import pytest
+
+from ullt_ros.ros.testing import Proc, diag_values, memory_mb, node_argv, probe_node, sim_argv
+
+RATE = 4000.0
+WARM_UP, MEASURE = 6.0, 20.0
+
+
+@pytest.mark.timeout(150)
+def test_overload_is_shed_and_said(tmp_path):
+    from diagnostic_msgs.msg import DiagnosticArray
+    bag = tmp_path / "bag"
+    with probe_node("overload_probe") as (probe, env):
+        diag: list = []
+
+        def on_diag(msg):
+            d = diag_values(msg, "loads_node")
+            if d is not None:
+                diag.append((time.monotonic(), d))
+        probe.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
+        node = Proc("loads_node", node_argv("loads_node", "-p", "record:=true",
+                                            "-p", f"record_path:={bag}",
+                                            "-p", "max_behind:=0.5"), env, tmp_path)
+        sim = None
+        try:
+            assert node.wait_log("ready:", 60), node.log()[-3000:]
+            sim = Proc("kinematics_sim", sim_argv(rate=RATE), env, tmp_path)
+            assert probe.until(lambda: any(int(d.get("received", 0)) > 0 for _, d in diag),
+                               30), node.log()[-3000:]
+            probe.until(lambda: False, WARM_UP)
+            mem0 = memory_mb(node.pid)[1]
+            t0 = time.monotonic()
+            probe.until(lambda: False, MEASURE)
+            mem1 = memory_mb(node.pid)[1]
+            probe.until(lambda: False, 1.5)
+            assert sim.alive(), sim.log()[-2000:]
+            sim.stop(signal.SIGINT)
+            sim = None
+            probe.until(lambda: False, 2.5)          # the last samples reach the node
+            last = diag[-1][1]
+            node.send(signal.SIGTERM)
+            rc = node.wait(60)
+        finally:
+            if sim is not None:
+                sim.stop(signal.SIGKILL)
+            node.stop(signal.SIGKILL, timeout=5)
+    log = node.log()
+    during = [d for t, d in diag if t0 <= t <= t0 + MEASURE]
+    # /diagnostics kept coming (a queue of events would have held the timer back)
+    assert len(during) >= 0.6 * MEASURE, (len(during), log[-2000:])
+    # bounded memory (the unbounded queue grew ~4 MB in this span at 3 kHz)
+    assert mem1 - mem0 < 1.5, (mem0, mem1)
+    skipped = int(last.get("skipped_overload", 0))
+    if skipped:
+        assert any("over capacity" in d["_message"] for d in during), during[-3:]
+        assert "cannot keep up with its input" in log
+    print(f"received {last['received']}, skipped {skipped}, memory {mem0:.1f} -> "
+          f"{mem1:.1f} MB, {len(during)} diagnostics in {MEASURE:g} s")
+    # everything received is in the bag, skipped samples included
+    assert rc == 0 and "bag closed" in log, log[-3000:]
+    from mcap.reader import make_reader
+    with open(next(bag.glob("*.mcap")), "rb") as f:
+        summary = make_reader(f).get_summary()
+    kin = [c.id for c in summary.channels.values() if c.topic == "/loads_node/kinematics"]
+    recorded = sum(summary.statistics.channel_message_counts.get(i, 0) for i in kin)
+    dropped = int(last.get("recording_dropped", 0))    # the recorder's own, counted
+    assert int(last["received"]) - dropped <= recorded <= int(last["received"]), \
+        (recorded, last["received"], dropped)
