@@ -5,7 +5,7 @@ without bound: its memory grew ~12 MB/min at 3 kHz and /diagnostics stopped (the
 event waited behind the queue). Now, fed at 4 kHz (reliable kinematics, depth 1000):
 
 * /diagnostics keeps arriving about once a second through the overload;
-* the node's resident memory stays flat (bounded growth, not a queue);
+* the node's heap (RssAnon) stays flat (bounded growth, not a queue);
 * if it skipped samples, it said so: ``skipped_overload`` counted and the WARN "over
   capacity" in /diagnostics (on a machine fast enough to keep up, nothing is skipped);
 * every kinematics sample received, skipped or not, is in the bag but those the recorder
@@ -47,10 +47,10 @@ def test_overload_is_shed_and_said(tmp_path):
             assert probe.until(lambda: any(int(d.get("received", 0)) > 0 for _, d in diag),
                                30), node.log()[-3000:]
             probe.until(lambda: False, WARM_UP)
-            mem0 = memory_mb(node.pid)[1]
+            mem0 = memory_mb(node.pid, anon_only=True)[1]
             t0 = time.monotonic()
             probe.until(lambda: False, MEASURE)
-            mem1 = memory_mb(node.pid)[1]
+            mem1 = memory_mb(node.pid, anon_only=True)[1]
             probe.until(lambda: False, 1.5)
             assert sim.alive(), sim.log()[-2000:]
             sim.stop(signal.SIGINT)
@@ -59,16 +59,16 @@ def test_overload_is_shed_and_said(tmp_path):
             last = diag[-1][1]
             node.send(signal.SIGTERM)
             rc = node.wait(60)
+            log = node.log()
         finally:
             if sim is not None:
                 sim.stop(signal.SIGKILL)
             node.stop(signal.SIGKILL, timeout=5)
-    log = node.log()
     during = [d for t, d in diag if t0 <= t <= t0 + MEASURE]
     # /diagnostics kept coming (a queue of events would have held the timer back)
     assert len(during) >= 0.6 * MEASURE, (len(during), log[-2000:])
     # bounded memory (the unbounded queue grew ~4 MB in this span at 3 kHz)
-    assert mem1 - mem0 < 1.5, (mem0, mem1)
+    assert mem1 - mem0 < 1.5, (mem0, mem1, [{k: d.get(k) for k in ("received", "input_busy", "input_kept", "skipped_overload", "recording_dropped", "_message")} for d in during[::4]])
     skipped = int(last.get("skipped_overload", 0))
     if skipped:
         assert any("over capacity" in d["_message"] for d in during), during[-3:]

@@ -6,8 +6,8 @@ grows, and the timers (``/diagnostics``) wait behind the queue. The cure is to m
 the events cheap: when the callback has been saturated for ``max_behind`` seconds, only a
 share ``kept`` of the samples, spread evenly, is processed and the others are *skipped*
 (recorded, counted, not answered). ``kept`` is multiplied by ``cut`` for every further
-saturated window and raised by ``regain`` (up to 1) for every window whose busy share,
-scaled to the raised ``kept``, would still be below ``busy_low``.
+saturated window and raised by ``regain`` (up to 1) for every window busy less than
+``busy_low``: between the two thresholds it holds.
 
 A window counts as saturated when the callback took at least ``busy_high`` of it (the wall
 time in the callback plus the gaps shorter than ``gap`` between two callbacks: the
@@ -39,7 +39,7 @@ class LoadShedder:
     wait_high: float = 0.05      # s a sample waited: saturated if half of a window's did
     baseline: float = 5.0        # s over which the smallest lag is the no-wait reference
     cut: float = 0.8             # kept *= cut per saturated window
-    regain: float = 0.05         # kept += regain per window with room
+    regain: float = 0.02         # kept += regain per window with room
     min_kept: float = 1.0 / 64
     kept: float = 1.0            # share of the samples processed (1: all)
     busy: float = 0.0            # share of the last window
@@ -94,7 +94,6 @@ class LoadShedder:
                 self.kept = max(self.min_kept, self.kept * self.cut)
         else:
             self._saturated_s = 0.0
-            k = min(1.0, self.kept + self.regain)
-            if k > self.kept and self.busy * k / self.kept < self.busy_low:   # room there too
-                self.kept = k
+            if self.busy < self.busy_low:
+                self.kept = min(1.0, self.kept + self.regain)
         self._t0, self._busy_s, self._n_window, self._n_waited = t1, 0.0, 0, 0

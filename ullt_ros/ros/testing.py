@@ -29,16 +29,19 @@ def random_domain() -> int:
     return random.SystemRandom().randint(1, 100)
 
 
-def memory_mb(pid: int) -> tuple[float, float]:
+def memory_mb(pid: int, anon_only: bool = False) -> tuple[float, float]:
     """(RSS, RssAnon + RssShmem) of a process [MB] (Linux /proc): the second is where a leak
-    grows; file-backed pages (library code) come and go with the kernel's reclaim."""
+    grows; file-backed pages (library code) come and go with the kernel's reclaim. With
+    ``anon_only`` the second is RssAnon alone (the heap, without the shared output ring,
+    whose pages count as they are first touched)."""
     kb = {}
     with open(f"/proc/{pid}/status") as f:
         for line in f:
             key, _, value = line.partition(":")
             if key in ("VmRSS", "RssAnon", "RssShmem"):
                 kb[key] = int(value.split()[0])
-    return kb["VmRSS"] / 1e3, (kb["RssAnon"] + kb["RssShmem"]) / 1e3
+    shmem = 0 if anon_only else kb["RssShmem"]
+    return kb["VmRSS"] / 1e3, (kb["RssAnon"] + shmem) / 1e3
 
 
 def ros_env(domain: int) -> dict:
