@@ -68,7 +68,8 @@ def test_overload_is_shed_and_said(tmp_path):
     # /diagnostics kept coming (a queue of events would have held the timer back)
     assert len(during) >= 0.6 * MEASURE, (len(during), log[-2000:])
     # bounded memory (the unbounded queue grew ~4 MB in this span at 3 kHz)
-    assert mem1 - mem0 < 1.5, (mem0, mem1, [{k: d.get(k) for k in ("received", "input_busy", "input_kept", "skipped_overload", "recording_dropped", "_message")} for d in during[::4]])
+    keys = ("received", "input_busy", "input_kept", "skipped_overload", "_message")
+    assert mem1 - mem0 < 1.5, (mem0, mem1, [{k: d.get(k) for k in keys} for d in during[::4]])
     skipped = int(last.get("skipped_overload", 0))
     if skipped:
         assert any("over capacity" in d["_message"] for d in during), during[-3:]

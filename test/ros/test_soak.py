@@ -94,7 +94,7 @@ def test_soak_1khz_record_and_rerun(tmp_path):
         node = Proc("loads_node", node_argv(
             "loads_node", "-p", "record:=true", "-p", f"record_path:={bag}",
             "-p", "rerun_mode:=save", "-p", f"rerun_path:={rrd}",
-            *reliable("/loads_node/loads", "publisher", 200)), env, tmp_path)
+            *reliable("/loads_node/loads", "publisher", 50)), env, tmp_path)
         procs.append(node)
         assert node.wait_log("ready:", 60), node.log()[-3000:]
         deadline = time.monotonic() + 30
