@@ -68,7 +68,10 @@ def test_waiting_samples_with_a_busy_callback_count_as_saturation():
     # samples wait longer and longer before their callback
     shed = LoadShedder(max_behind=1.0)
     _, _, skipped = run(shed, 4.0, 1e-3, 0.75e-3, lag=lambda t: 0.001 + 0.1 * t)
-    assert skipped > 0 and shed.kept < 1.0
+    assert skipped > 0
+    # the same callback with samples that do not wait is below saturation: nothing skipped
+    _, _, none = run(LoadShedder(max_behind=1.0), 4.0, 1e-3, 0.75e-3)
+    assert none == 0
 
 
 def test_a_late_sender_with_an_idle_callback_is_not_shed():

@@ -104,7 +104,7 @@ PARAMS = (
     Param("lev_warning_period", 1.0, "republish ~/lev_warning at this period [s] (also on "
           "change)", 0.01, 3600.0),
     Param("diagnostics_period", 1.0, "period of /diagnostics [s]", 0.05, 3600.0),
-    Param("max_behind", 1.0, "seconds the sample callback may stay saturated (slower than "
+    Param("max_behind", 3.0, "seconds the sample callback may stay saturated (slower than "
           "its input) before samples are skipped: recorded, counted as skipped_overload, not "
           "answered", 0.05, 3600.0),
     Param("warn_throttle", 2.0, "minimum seconds between repeated input warnings", 0.0, 3600.0),
