@@ -6,9 +6,9 @@ grows, and the timers (``/diagnostics``) wait behind the queue. The cure is to m
 the events cheap: when the callback has been saturated for ``max_behind`` seconds, only a
 share ``kept`` of the samples, spread evenly, is processed and the others are *skipped*
 (recorded, counted, not answered). ``kept`` is multiplied by ``cut`` for every further
-saturated window and divided by it (up to 1) for every window busy less than ``busy_low``:
-between the two thresholds it holds. A burst the node works off within ``max_behind`` is
-never shed.
+saturated window and raised by ``regain`` (up to 1) for every window busy less than
+``busy_low``: between the two thresholds it holds (a quick regain would saturate again). A
+burst the node works off within ``max_behind`` is never shed.
 
 A window counts as saturated when the callback took at least ``busy_high`` of it (the wall
 time in the callback plus the gaps shorter than ``gap`` between two callbacks: the
@@ -40,6 +40,7 @@ class LoadShedder:
     wait_high: float = 0.05      # s a sample waited: saturated if half of a window's did
     baseline: float = 5.0        # s over which the smallest lag is the no-wait reference
     cut: float = 0.8             # kept *= cut per saturated window
+    regain: float = 0.02         # kept += regain per window busy < busy_low
     min_kept: float = 1.0 / 64
     kept: float = 1.0            # share of the samples processed (1: all)
     busy: float = 0.0            # share of the last window
@@ -95,5 +96,5 @@ class LoadShedder:
         else:
             self._saturated_s = 0.0
             if self.busy < self.busy_low:
-                self.kept = min(1.0, self.kept / self.cut)
+                self.kept = min(1.0, self.kept + self.regain)
         self._t0, self._busy_s, self._n_window, self._n_waited = t1, 0.0, 0, 0
