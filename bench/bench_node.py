@@ -192,7 +192,8 @@ class Bench:
 
 def node_counts(d):
     g = lambda k: int(d.get(k, "0"))
-    return g("received"), g("recording_dropped"), g("rerun_dropped_frames")
+    return g("received"), g("recording_dropped"), g("rerun_dropped_frames"), \
+        g("skipped_overload")
 
 
 def in_process_profile(n: int = 3000) -> dict:
@@ -319,7 +320,7 @@ def main():
                     results.append(dict(state=state, rate=rate, outputs=outputs,
                                         relay=relay_fig, node=node_fig, cpu=cpu,
                                         rx=d1[0] - d0[0], rec_drop=d1[1] - d0[1],
-                                        rr_drop=d1[2] - d0[2],
+                                        rr_drop=d1[2] - d0[2], skipped=d1[3] - d0[3],
                                         profile={s: b.busy.get(p.name, {}).get(
                                             f"profile_{s}_us", "nan")
                                             for s in STAGES + ("latency",)},
@@ -341,7 +342,8 @@ def print_tables(results, args):
           f"targets: zero loss, node/relay p99 <= {TARGET_RATIO:g}x)")
     print(f"{'machine':10s} {'rate/s':>6s} {'outputs':>7s} | {'relay lost/sent':>15s} "
           f"{'p50':>6s} {'p99':>6s} | {'node lost/sent':>14s} {'node rx':>7s} {'p50':>6s} "
-          f"{'p99':>6s} | {'p99 ratio':>9s} {'rec/rr dropped':>14s} {'CPU node/out %':>14s}")
+          f"{'p99':>6s} {'skipped':>7s} | {'p99 ratio':>9s} {'rec/rr dropped':>14s} "
+          f"{'CPU node/out %':>14s}")
     for r in results:
         rl, nd = r["relay"], r["node"]
         cpu = "/".join(f"{c:.0f}" for c in r["cpu"])
@@ -349,10 +351,12 @@ def print_tables(results, args):
         ok = "ok" if (nd[1] - nd[0] == 0 and ratio <= TARGET_RATIO) else "MISS"
         print(f"{r['state'][:10]:10s} {r['rate']:6.0f} {'on' if r['outputs'] else 'off':>7s} | "
               f"{rl[1] - rl[0]:>6d}/{rl[1]:<8d} {rl[2]:6.3f} {rl[3]:6.3f} | "
-              f"{nd[1] - nd[0]:>5d}/{nd[1]:<8d} {r['rx']:7d} {nd[2]:6.3f} {nd[3]:6.3f} | "
+              f"{nd[1] - nd[0]:>5d}/{nd[1]:<8d} {r['rx']:7d} {nd[2]:6.3f} {nd[3]:6.3f} "
+              f"{r['skipped']:7d} | "
               f"{ratio:8.2f}x {r['rec_drop']:>6d}/{r['rr_drop']:<7d} {cpu:>14s}  {ok}")
     print("  (latency: kinematics header stamp -> probe receipt, ms; it includes the sim's "
-          "2 ms burst period for both paths)")
+          "2 ms burst period for both paths; skipped: samples the node itself skipped over "
+          "capacity, recorded and not answered, part of its loss)")
     print("\ncallback profile of loads_node (profile:=true; mean us per sample over the "
           "last diagnostics window of the row)")
     print(f"{'machine':10s} {'rate/s':>6s} {'outputs':>7s} | " + " ".join(
