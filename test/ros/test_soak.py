@@ -1,26 +1,33 @@
 """Soak: loads_node at 1 kHz with both outputs (record + Rerun save) for a few minutes, over
 real DDS, reliable QoS on the kinematics and loads links.
 
-After a warm-up (the output ring's pages touched, allocators settled) the resident memory of
-the node and of its output process is sampled every ``SAMPLE_EVERY`` seconds, with a random
-jitter; the least-squares slope over the samples must stay under ``SLOPE_LIMIT`` for the node
-(the leak it guards against grew 4.5 MB/min) and under ``OUTPUT_SLOPE_LIMIT`` for the output
-process. With the bag alone the output process is flat (+0.05 MB/min measured: glibc's heap
-tuned and trimmed, see ``ullt_ros.formats.allocator``); Rerun's .rrd writer holds the growing
-file's index until it closes the file (+0.3 to +0.5 MB/min at 1 kHz, measured with
-``bench/bench_soak.py --outputs rrd``), bounded by the recording's length and released at
-close. The slope asserted is that of the resident anonymous + shared memory (RssAnon +
-RssShmem: heap, buffers, the ring), where a leak grows; file-backed resident pages (the
-shared libraries' code, ~80 MB with Rerun) come and go as the kernel reclaims and re-reads
-them (proactive reclaim, e.g. DAMON) and are reported, not asserted. The output process has
-periodic, bounded swings (the MCAP chunk buffer, ~2 MB, cut every second; Rerun's batches
-every few seconds): sampling fast and out of step with them makes them noise around the
-trend, not an aliased slow wave that a fit would take for a slope. The probe must receive
-every loads answer in the window (reliable QoS, deep histories) but those of the samples the
-node reports it skipped (over capacity, see ``ullt_ros.estimation.shedding``) or rejected:
-no silent loss. Zero loss at 1 kHz is a speed figure, measured by ``bench/bench_soak.py`` and
-``bench/bench_node.py``, not asserted here. The outputs may drop frames they cannot keep up with
-(counted; at most 1 % here), and after SIGTERM the bag and the .rrd must be finalized.
+After a warm-up (the output ring's pages touched, allocators settled, and the deep reliable
+histories of the links — allocated by Fast DDS one sample at a time as a reader lags, up to
+~0.5 MB for the 1000 kinematics samples — mostly grown) the resident memory of the node and of
+its output process is sampled every ``SAMPLE_EVERY`` seconds, with a random jitter; the least-
+squares slope over the samples must stay under ``SLOPE_LIMIT`` for the node. The leaks it
+guards against grew 4.5 MB/min (the first release) and 1.4-12 MB/min (the events executor's
+queue of a node behind its input, now bounded by load shedding). The 0.2 MB/min target is a
+one-hour figure (``bench/bench_soak.py --minutes 60``: flat at +0.02 MB/min for the first 27
+minutes); two minutes after a one-minute warm-up the node still settles (+0.03 to +0.30 MB/min
+measured on the 2-core CI machine: its heap and the lazily grown middleware histories), so this
+short window asserts 0.5. The output process must stay under ``OUTPUT_SLOPE_LIMIT``. With the
+bag alone the output process is flat (+0.05 MB/min measured: glibc's heap tuned and trimmed,
+see ``ullt_ros.formats.allocator``); Rerun's .rrd writer holds the growing file's index until
+it closes the file (+0.3 to +0.5 MB/min at 1 kHz, measured with ``bench/bench_soak.py --outputs
+rrd``), bounded by the recording's length and released at close. The slope asserted is that of
+the resident anonymous + shared memory (RssAnon + RssShmem: heap, buffers, the ring), where a
+leak grows; file-backed resident pages (the shared libraries' code, ~80 MB with Rerun) come and
+go as the kernel reclaims and re-reads them (proactive reclaim, e.g. DAMON) and are reported,
+not asserted. The output process has periodic, bounded swings (the MCAP chunk buffer, ~2 MB,
+cut every second; Rerun's batches every few seconds): sampling fast and out of step with them
+makes them noise around the trend, not an aliased slow wave that a fit would take for a slope.
+The probe must receive every loads answer in the window (reliable QoS, deep histories) but
+those of the samples the node reports it skipped (over capacity, see
+``ullt_ros.estimation.shedding``) or rejected: no silent loss. Zero loss at 1 kHz is a speed
+figure, measured by ``bench/bench_soak.py`` and ``bench/bench_node.py``, not asserted here. The
+outputs may drop frames they cannot keep up with (counted; at most 1 % here), and after SIGTERM
+the bag and the .rrd must be finalized.
 """
 from __future__ import annotations
 
@@ -37,11 +44,11 @@ from ullt_ros.ros.testing import DEPTH, Proc, diag_values, memory_mb, node_argv,
     random_domain, reliable, rerun_cli, ros_env, sim_argv
 
 RATE = 1000.0
-WARM_UP = 30.0              # s before the first RSS sample
+WARM_UP = 60.0              # s before the first RSS sample (deep DDS histories filled)
 MEASURE = float(os.environ.get("ULLT_SOAK_SECONDS", "120"))
 SAMPLE_EVERY = 0.25         # s between RSS samples (+- 40 % random jitter)
 OUTPUT_SLOPE_LIMIT = 1.0    # MB/min of the output process (Rerun's .rrd index grows)
-SLOPE_LIMIT = 0.2           # MB/min
+SLOPE_LIMIT = 0.5           # MB/min of the node over this short window (see the docstring)
 
 
 def slope_mb_per_min(t, mb) -> float:
