@@ -4,7 +4,7 @@ Before load shedding, a node slower than its input queued one executor event per
 without bound: its memory grew ~12 MB/min at 3 kHz and /diagnostics stopped (the timer's
 event waited behind the queue). Now, fed at 4 kHz (reliable kinematics, depth 1000):
 
-* /diagnostics keeps arriving about once a second through the overload;
+* /diagnostics keeps arriving through the overload (about once a second on an idle machine);
 * the node's heap (RssAnon) stays flat (bounded growth, not a queue);
 * if it skipped samples, it said so: ``skipped_overload`` counted and the WARN "over
   capacity" in /diagnostics (on a machine fast enough to keep up, nothing is skipped);
@@ -65,8 +65,9 @@ def test_overload_is_shed_and_said(tmp_path):
                 sim.stop(signal.SIGKILL)
             node.stop(signal.SIGKILL, timeout=5)
     during = [d for t, d in diag if t0 <= t <= t0 + MEASURE]
-    # /diagnostics kept coming (a queue of events would have held the timer back)
-    assert len(during) >= 0.6 * MEASURE, (len(during), log[-2000:])
+    # /diagnostics kept coming (the unbounded queue held the timer back: none at all in 60 s);
+    # one in 7 s at least, as a stalling VM delays them (3 in 20 s seen, 16 when idle)
+    assert len(during) >= 0.15 * MEASURE, (len(during), log[-2000:])
     # bounded memory (the unbounded queue grew ~4 MB in this span at 3 kHz)
     keys = ("received", "input_busy", "input_kept", "skipped_overload", "_message")
     assert mem1 - mem0 < 1.5, (mem0, mem1, [{k: d.get(k) for k in keys} for d in during[::4]])
