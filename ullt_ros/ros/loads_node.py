@@ -235,10 +235,7 @@ class LoadsNode(Node):
     def _log_time(self, stamp_ns: int | None) -> int:
         """Log time of a recorded message: the node clock, or the message stamp while a
         simulated clock has not started (use_sim_time without /clock gives 0)."""
-        if not self._sim_time():                   # ROS time is the system time
-            return time.time_ns()
-        clock = self.get_clock()
-        now = clock.now().nanoseconds
+        now = self._clock_ns()
         if now == 0 and stamp_ns is not None:
             return stamp_ns
         return now if now else time.time_ns()
@@ -344,12 +341,17 @@ class LoadsNode(Node):
         self._publish(self.model_pub, "model", model_bytes(est.info, now, v["frame_id"]))
 
     # -- input ------------------------------------------------------------------------------
-    def _warn(self, reason: str, message: str) -> None:
+    def _throttled(self, key: str, message) -> None:
+        """Log the warning ``message()`` unless one of ``key`` was logged within
+        ``warn_throttle`` seconds (the text is built only when it is logged)."""
         now = time.monotonic()
-        if now - self._warn_last.get(reason, -math.inf) >= self._values["warn_throttle"]:
-            self._warn_last[reason] = now
-            n = self.counts[f"rejected_{reason}"]
-            self.get_logger().warning(f"rejected sample ({reason}, {n} so far): {message}")
+        if now - self._warn_last.get(key, -math.inf) >= self._values["warn_throttle"]:
+            self._warn_last[key] = now
+            self.get_logger().warning(message())
+
+    def _warn(self, reason: str, message: str) -> None:
+        self._throttled(reason, lambda: f"rejected sample ({reason}, "
+                        f"{self.counts[f'rejected_{reason}']} so far): {message}")
 
     def _reject(self, reason: str, message: str) -> None:
         self.counts["rejected"] += 1
@@ -369,7 +371,7 @@ class LoadsNode(Node):
         """Process the sample, or skip it while the callback cannot keep up with its input
         (``LoadShedder``: the executor's queue of events would grow without bound). A
         skipped sample is recorded and counted, never answered."""
-        t0 = time.monotonic()
+        t0 = time.perf_counter()
         shed = self._shed
         try:
             sec, nsec = _STAMP.unpack_from(data, 4)          # header.stamp, any CDR header
@@ -377,21 +379,18 @@ class LoadsNode(Node):
         except struct.error:
             lag = math.nan
         if shed.admit():
-            self._on_bytes(data, key, decode)
+            self._on_bytes(data, key, decode, t0)
         else:
             self.counts["received"] += 1
             self.counts["skipped_overload"] += 1
             self._record(key, data)
-            if t0 - self._warn_last.get("overload", -math.inf) >= self._values["warn_throttle"]:
-                self._warn_last["overload"] = t0
-                self.get_logger().warning(
-                    f"the node cannot keep up with its input: processing "
-                    f"{100 * shed.kept:.0f} % of the samples (the others recorded, not answered; "
-                    f"{self.counts['skipped_overload']} skipped so far)")
-        shed.done(t0, time.monotonic(), lag)
+            self._throttled("overload", lambda: (
+                f"the node cannot keep up with its input: processing {100 * shed.kept:.0f} % "
+                f"of the samples (the others recorded, not answered; "
+                f"{self.counts['skipped_overload']} skipped so far)"))
+        shed.done(t0, time.perf_counter(), lag)
 
-    def _on_bytes(self, data: bytes, key: str, decode) -> None:
-        t_in = time.perf_counter()
+    def _on_bytes(self, data: bytes, key: str, decode, t_in: float) -> None:
         self.counts["received"] += 1
         try:
             sample = decode(data)
