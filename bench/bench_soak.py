@@ -37,6 +37,9 @@ def main() -> None:
     ap.add_argument("--keep", action="store_true", help="keep the bag and .rrd")
     ap.add_argument("--outputs", choices=("both", "bag", "rrd"), default="both",
                     help="which outputs the node runs (one alone: where memory grows)")
+    ap.add_argument("--mappings", type=int, default=8, metavar="N",
+                    help="print the N memory mappings of the node whose resident memory grew "
+                         "most over the measured window (0: none)")
     args = ap.parse_args()
 
     import psutil
@@ -106,6 +109,7 @@ def main() -> None:
         t, rss = [], []                          # (node, output) x (RSS, anon + shmem)
         rng = np.random.default_rng()
         stamps.clear()
+        maps0 = mappings_kb(node_ps.pid)
         t0 = time.monotonic()
         print(f"{'t [s]':>7} {'node MB':>8} {'output MB':>10} {'probe rx':>9} "
               f"{'rec dropped':>11} {'rerun dropped':>13}")
@@ -119,6 +123,7 @@ def main() -> None:
                       f"{diag.get('recording_dropped', '?'):>11} "
                       f"{diag.get('rerun_dropped_frames', '?'):>13}", flush=True)
             spin_for(args.every * rng.uniform(0.6, 1.4))
+        maps1 = mappings_kb(node_ps.pid)
         got = np.array([a * 1_000_000_000 + b for a, b in stamps], dtype=np.int64)
         spin_for(1.5)
         d = dict(diag)
@@ -147,6 +152,12 @@ def main() -> None:
           f"{span - np.unique(got).size}; node recording_dropped "
           f"{d.get('recording_dropped')}, rerun_dropped_frames {d.get('rerun_dropped_frames')}, "
           f"latency p50/p99 {d.get('latency_p50_ms')}/{d.get('latency_p99_ms')} ms")
+    if args.mappings:
+        grew = sorted(((maps1[k] - maps0.get(k, 0), k) for k in maps1), reverse=True)
+        print(f"node mappings that grew most (resident kB, first -> last sample; "
+              f"{len(maps0)} -> {len(maps1)} mappings):")
+        for d_kb, k in grew[:args.mappings]:
+            print(f"    {d_kb:+8d} kB  {maps0.get(k, 0):8d} -> {maps1[k]:8d}  {k}")
     files = []
     if args.outputs in ("both", "bag"):
         meta = "written" if (bag / "metadata.yaml").is_file() else "MISSING"
@@ -161,6 +172,22 @@ def main() -> None:
     if not args.keep:
         import shutil
         shutil.rmtree(base, ignore_errors=True)
+
+
+def mappings_kb(pid: int) -> dict[str, int]:
+    """Resident kB per memory mapping of a process (/proc/pid/smaps), keyed by address range
+    and name: glibc's thread arenas are the unnamed ones, the main heap is [heap]."""
+    out: dict[str, int] = {}
+    key = ""
+    with open(f"/proc/{pid}/smaps") as f:
+        for line in f:
+            first = line.split(None, 1)[0]
+            if "-" in first and not first.endswith(":"):
+                parts = line.split()
+                key = f"{parts[0]} {parts[5] if len(parts) > 5 else '[anon]'}"
+            elif first == "Rss:":
+                out[key] = int(line.split()[1])
+    return out
 
 
 if __name__ == "__main__":

@@ -67,7 +67,10 @@ class LoadsPipeline:
         self.wrench = wrench
 
     def process(self, sample: Sample) -> Output:
-        e = self.estimator.push(sample)
+        return self.serialize(self.estimator.push(sample), sample)
+
+    def serialize(self, e: LoadEstimate, sample: Sample) -> Output:
+        """The messages of an estimate of ``sample`` (``process`` without the estimate)."""
         frame = sample.frame_id or self.frame_id
         wrench = None
         if e.valid:
