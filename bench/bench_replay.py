@@ -190,17 +190,14 @@ def profile_replay(records, tmp: Path) -> None:
                           for (_, _, fn), (_, _, tot, _, _) in rows))
 
 
-def bench_outputs(tmp: Path, n: int) -> None:
-    """The outputs alone: the WingLoads of a replay through the output process (loads bag +
-    .rrd, lossless), as fast as it takes them, so that the estimator is not what is timed."""
+def synthetic_loads(n: int, u: float = 1.0):
+    """(WingLoads bytes of n valid estimates restamped at 1 kHz, the estimator, first stamp
+    [ns]): the node bench's case (heave h0* 0.5 at k 0.4, 32 stations, U = u)."""
     import math as m
     from ullt_ros.estimation.estimator import LoadEstimator
     from ullt_ros.estimation.sample import Sample
-    from ullt_ros.formats.messages import LOADS_TYPE, MODEL_TYPE, model_bytes
-    from ullt_ros.formats.outputs import BAG, RERUN, Outputs, RerunConfig
     from ullt_ros.pipeline import LoadsPipeline
     from ullt_ros.ros import params as P
-    u = 1.0                                     # the node bench's case: 1.27 Hz, 32 stations
     est = LoadEstimator(P.estimator_config(dict(P.defaults(), default_speed=u)))
     pipe = LoadsPipeline(est)
     omega = 2 * K * u / CHORD
@@ -218,6 +215,15 @@ def bench_outputs(tmp: Path, n: int) -> None:
         ns = t0 + i * 1_000_000
         struct.pack_into("<iI", b, 4, ns // 10**9, ns % 10**9)
         datas.append(bytes(b))
+    return datas, est, t0
+
+
+def bench_outputs(tmp: Path, n: int) -> None:
+    """The outputs alone: the WingLoads of a replay through the output process (loads bag +
+    .rrd, lossless), as fast as it takes them, so that the estimator is not what is timed."""
+    from ullt_ros.formats.messages import LOADS_TYPE, MODEL_TYPE, model_bytes
+    from ullt_ros.formats.outputs import BAG, RERUN, Outputs, RerunConfig
+    datas, est, t0 = synthetic_loads(n)
     print(f"(a') the outputs alone: {n} WingLoads ({len(datas[0])} bytes each) into the output "
           f"process, lossless (the writer waits when the ring is full)")
     for label, bag, rrd in (("loads bag", True, False), ("bag + rrd", True, True)):

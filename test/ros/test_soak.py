@@ -44,16 +44,29 @@ from ullt_ros.ros.testing import DEPTH, Proc, diag_values, memory_mb, node_argv,
     random_domain, reliable, rerun_cli, ros_env, sim_argv
 
 RATE = 1000.0
-WARM_UP = 60.0              # s before the first RSS sample (deep DDS histories filled)
+WARM_UP = 60.0              # s before the first RSS sample
+STALL_AT, STALL = 10.0, 2.0  # s into the warm-up, s stopped: 2000 samples queue for the node
 MEASURE = float(os.environ.get("ULLT_SOAK_SECONDS", "120"))
 SAMPLE_EVERY = 0.25         # s between RSS samples (+- 40 % random jitter)
 OUTPUT_SLOPE_LIMIT = 1.0    # MB/min of the output process (Rerun's .rrd index grows)
 SLOPE_LIMIT = 0.5           # MB/min of the node over this short window (see the docstring)
+FLOOR_BLOCK = 10.0          # s per block of the floor slope
 
 
 def slope_mb_per_min(t, mb) -> float:
     """Least-squares slope [MB/min] of memory samples [MB] at times t [s]."""
     return float(np.polyfit(np.asarray(t, float) / 60.0, np.asarray(mb, float), 1)[0])
+
+
+def floor_slope_mb_per_min(t, mb, block: float = FLOOR_BLOCK) -> float:
+    """Slope [MB/min] of the memory's floor: the least-squares line through the smallest
+    sample of each ``block`` seconds (at the block's middle). Memory that is kept raises the
+    floor; a buffer that comes and goes (a bag chunk, a Rerun batch) does not."""
+    t, mb = np.asarray(t, float), np.asarray(mb, float)
+    idx = np.floor((t - t[0]) / block).astype(int)
+    blocks = np.unique(idx)
+    floor = np.array([mb[idx == b].min() for b in blocks])
+    return slope_mb_per_min(t[0] + (blocks + 0.5) * block, floor)
 
 
 @pytest.mark.timeout(int(WARM_UP + MEASURE + 150))
@@ -109,7 +122,13 @@ def test_soak_1khz_record_and_rerun(tmp_path):
             ex.spin_once(timeout_sec=0.05)
         sim = Proc("kinematics_sim", sim_argv(rate=RATE), env, tmp_path)
         procs.append(sim)
-        spin_for(WARM_UP)
+        spin_for(STALL_AT)
+        # a stall of the node fills its input history and event queue to their depth once,
+        # as a loaded machine's first stall would: their memory is then all there
+        node.send(signal.SIGSTOP)
+        time.sleep(STALL)
+        node.send(signal.SIGCONT)
+        spin_for(WARM_UP - STALL_AT - STALL)
         assert stamps, "no loads reached the probe:\n" + node.log()[-3000:]
         node_ps = psutil.Process(node.pid)
         outs = [c for c in node_ps.children()
@@ -139,11 +158,11 @@ def test_soak_1khz_record_and_rerun(tmp_path):
 
     rows = []
     for name, mem in (("node", np.array(mem_node)), ("output process", np.array(mem_out))):
-        rows.append((name, slope_mb_per_min(t, mem[:, 1]), slope_mb_per_min(t, mem[:, 0]),
-                     mem[0], mem[-1]))
-    report = "; ".join(f"{n}: anon+shmem {a[1]:.1f} -> {b[1]:.1f} MB ({sa:+.3f} MB/min), RSS "
-                       f"{a[0]:.1f} -> {b[0]:.1f} MB ({sr:+.3f} MB/min)"
-                       for n, sa, sr, a, b in rows) + f" over {t[-1]:.0f} s"
+        rows.append((name, floor_slope_mb_per_min(t, mem[:, 1]), slope_mb_per_min(t, mem[:, 1]),
+                     slope_mb_per_min(t, mem[:, 0]), mem[0], mem[-1]))
+    report = "; ".join(f"{n}: anon+shmem {a[1]:.1f} -> {b[1]:.1f} MB (floor {sf:+.3f} MB/min, "
+                       f"all samples {sa:+.3f}), RSS {a[0]:.1f} -> {b[0]:.1f} MB ({sr:+.3f} "
+                       f"MB/min)" for n, sf, sa, sr, a, b in rows) + f" over {t[-1]:.0f} s"
     for name, mem in (("node", np.array(mem_node)), ("output process", np.array(mem_out))):
         idx = np.linspace(0, len(t) - 1, 13).astype(int)      # the trace, for a failure's reader
         report += f"\n{name} anon+shmem [MB] at " + ", ".join(

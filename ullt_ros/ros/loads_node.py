@@ -64,6 +64,8 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 
 
 _STAMP = struct.Struct("<iI")
+#: s between checks of whether ~/loads and ~/wrench have a matched subscription
+SUBSCRIBER_CHECK = 0.05
 
 
 def _decode_kinematics(data: bytes) -> Sample:
@@ -99,6 +101,10 @@ class LoadsNode(Node):
             WrenchStamped, "~/wrench", 10,
             qos_overriding_options=QoSOverridingOptions.with_default_policies())
         self.lev_pub = self.create_publisher(Bool, "~/lev_warning", LATCHED_QOS)
+        # the per-sample answers skip the middleware while nobody subscribes (_is_listened):
+        # key -> [last check (monotonic s), matched]
+        self._listened: dict[str, list] = {"loads": [-math.inf, True],
+                                           "wrench": [-math.inf, True]}
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         qos = QoSOverridingOptions.with_default_policies()
         # raw subscriptions: the bytes are recorded as received and decoded once here
@@ -258,18 +264,32 @@ class LoadsNode(Node):
         p.add("record_enqueue" if route[1] & BAG else "rerun_enqueue", p.mark - t0)
 
     def _publish(self, pub, key: str, data: bytes, stamp_ns: int | None = None) -> None:
-        """Publish once-serialized bytes and record the same bytes."""
+        """Publish once-serialized bytes and record the same bytes. ~/loads and ~/wrench
+        (volatile) are put on the wire only while a subscription is matched: without one the
+        middleware write is skipped (counted as ``unsent_<key>``), the recording is not."""
         p = self._profile
-        if p is None:
-            pub.publish(data)
-        else:
+        if p is not None:
             t0 = time.perf_counter_ns()
             if key == "loads" and p.mark:
                 p.add("estimate_encode", t0 - p.mark)
                 p.mark = 0
+        if key in self._listened and not self._is_listened(key, pub):
+            self.counts[f"unsent_{key}"] += 1
+        else:
             pub.publish(data)
+        if p is not None:
             p.add("publish", time.perf_counter_ns() - t0)
         self._record(key, data, stamp_ns)
+
+    def _is_listened(self, key: str, pub) -> bool:
+        """Whether ``pub`` has a matched subscription: asked at every message while it has
+        none (the first message after a match is sent, as without this check), and at most
+        every SUBSCRIBER_CHECK s while it has (a subscription that goes is noticed then)."""
+        entry = self._listened[key]
+        now = time.monotonic()
+        if not entry[1] or now - entry[0] >= SUBSCRIBER_CHECK:
+            entry[0], entry[1] = now, pub.get_subscription_count() > 0
+        return entry[1]
 
     def _output_counts(self) -> Counter:
         """The counters of /diagnostics with the outputs' (and, with profile, the stages)."""
