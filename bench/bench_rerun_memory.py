@@ -1,24 +1,27 @@
-"""What the .rrd writer keeps in memory: resident memory per Rerun chunk and per minute of a
-1 kHz stream, through the output process's own Rerun path (prints figures, asserts nothing).
+"""What the .rrd writer keeps in memory: resident memory per Rerun chunk and per minute of a 1 kHz
+stream, through the output process's own Rerun path (prints figures, asserts nothing).
 
 Run: .venv/bin/python bench/bench_rerun_memory.py [--minutes 10] [--warm-up 1]
 
 ``RerunLog("save")`` is fed the WingLoads of ``bench_replay.synthetic_loads`` (32 stations,
-every sample valid) as the output process feeds it: ``log_loads`` in runs of 20 messages
-(20 ms of 1 kHz), ``tick`` after each run, the allocator tuned (``allocator.tune``) and trimmed
-once per second of sample time as the output process does. Sample time runs faster than
-real time here (nothing waits), so an hour of 1 kHz takes a few minutes. After --warm-up
-minutes of sample time the anonymous resident memory (RssAnon) is sampled every 10 s of
-sample time; printed: its least-squares slope per minute of 1 kHz sample time, the chunks
-sent (``send_columns`` calls, counted on the real stream) and the growth per chunk. The
-last is what the writer's footer index keeps per chunk until the file is closed; memory per
-minute is that times the chunks per minute, which ``SAVE_PERIOD``, ``SAVE_SERIES_PERIOD``
-and ``batch_rows`` set (docs/outputs: the trade against ``rerun rrd verify`` time).
+every sample valid) as the output process feeds it: ``log_loads`` in runs of 20 messages (20 ms
+of 1 kHz), ``tick`` after each run, the allocator tuned (``allocator.tune``) and trimmed once
+per second of sample time and the environment of the output process (``OUTPUT_PROCESS_ENV``:
+Rerun's allocator returns freed pages at once), as it does. Sample time runs faster than real
+time here (nothing waits), so an hour of 1 kHz takes a few minutes. After --warm-up minutes of
+sample time the anonymous resident memory (RssAnon) is sampled every 10 s of sample time;
+printed: its least-squares slope per minute of 1 kHz sample time, the chunks sent
+(``send_columns`` calls, counted on the real stream) and the growth per chunk. The last is what
+the writer's footer index keeps per chunk until the file is closed; memory per minute is that
+times the chunks per minute, which ``SAVE_PERIOD``, ``SAVE_SERIES_PERIOD`` and ``batch_rows``
+set (``formats.rerun_view``: the trade against ``rerun rrd verify`` time).
 """
 from __future__ import annotations
 
 import argparse
+import os
 import struct
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -44,8 +47,13 @@ def main() -> None:
 
     from ullt_ros.formats import allocator
     from ullt_ros.formats.messages import model_bytes
+    from ullt_ros.formats.outputs import OUTPUT_PROCESS_ENV
     from ullt_ros.formats.rerun_view import RerunLog
 
+    missing = {k: v for k, v in OUTPUT_PROCESS_ENV.items() if os.environ.get(k) != v}
+    if missing:                                     # the output process's allocator settings,
+        os.environ.update(missing)                  # read when Rerun's library loads
+        os.execv(sys.executable, [sys.executable] + sys.argv)
     allocator.tune()
     datas, est, t0 = synthetic_loads(60_000)
     run = 20                                        # messages per log_loads (20 ms at 1 kHz)

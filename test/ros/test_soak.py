@@ -176,7 +176,8 @@ def test_soak_1khz_record_and_rerun(tmp_path):
     received = np.unique(got).size
     excused = int(d.get("skipped_overload", 0)) + int(d.get("rejected", 0))
     print(f"answers {received} of {span} in the window; skipped or rejected since start "
-          f"{excused}")
+          f"{excused}: " + ", ".join(f"{k} {v}" for k, v in sorted(d.items())
+                                    if k.startswith(("rejected", "skipped")) and v != "0"))
     assert span - received <= excused and received > 0.5 * RATE * MEASURE, \
         (received, span, excused)
     # an output that cannot keep up drops its own frames, counted (few at 1 kHz)

@@ -42,7 +42,7 @@ from ullt_ros.formats import allocator
 from ullt_ros.formats.ring import Ring, create_memory
 
 __all__ = ["Outputs", "OutputStatus", "RerunConfig", "StageTimes", "BAG", "RERUN",
-           "RING_BYTES", "serve"]
+           "RING_BYTES", "OUTPUT_PROCESS_ENV", "serve"]
 
 BAG, RERUN = 1, 2                        # record flags
 _MESSAGE, _TOPIC, _CLOSE = 1, 2, 3       # record kinds
@@ -53,7 +53,7 @@ _COMMIT_BYTES = 256 * 1024
 BAG_CHUNK = 4 * 1024 * 1024              # chunks are cut by the 1 s flush (few chunk indexes)
 _STATUS_PERIOD = 1.0
 #: Rerun's allocator (mimalloc) returns freed pages at once, not after a delay (flat RSS)
-_CHILD_ENV = {"MIMALLOC_PURGE_DELAY": "0"}
+OUTPUT_PROCESS_ENV = {"MIMALLOC_PURGE_DELAY": "0"}
 
 
 @dataclass(frozen=True)
@@ -108,7 +108,7 @@ class Outputs:
             self.proc = subprocess.Popen(
                 [sys.executable, "-m", "ullt_ros.formats.outputs", str(mem), str(r),
                  json.dumps(config)], pass_fds=(mem, r), stdin=subprocess.DEVNULL,
-                stdout=subprocess.PIPE, env=dict(os.environ, **_CHILD_ENV))
+                stdout=subprocess.PIPE, env=dict(os.environ, **OUTPUT_PROCESS_ENV))
         except Exception:
             os.close(self._wfd)
             raise

@@ -13,9 +13,10 @@ with ``send_columns``, one chunk per entity:
   (f = k U / (pi cbar), harmonic mode), at least ``SNAPSHOTS_PER_CYCLE`` per cycle;
 * sent every ``1/rate`` seconds of sample time (live modes, ``rate`` = rerun_rate) or, saving,
   every ``SAVE_PERIOD`` (spanwise, at most ``batch_rows`` rows) and ``SAVE_SERIES_PERIOD``
-  (time series) seconds: an .rrd writer keeps ~300 bytes per chunk in memory until it is
-  closed (its footer index), so a long recording needs few, large chunks (``rerun rrd
-  verify`` time grows with the rows of a line-strip chunk, hence the spanwise bound).
+  (time series) seconds: an .rrd writer keeps ~1 kB per chunk in memory until it is
+  closed (its footer index; ``bench/bench_rerun_memory.py``), so a long recording needs
+  few, large chunks (``rerun rrd verify`` time grows with the rows of a line-strip chunk,
+  hence the spanwise bound); saving, rows wait their full period of wall time too.
 
 Spanwise plots are 2D views: x = y/s in [-1, 1], the value scaled to a "full scale" that is a
 round number (1, 2 or 5 x 10^k) above the largest magnitude seen so far; it only grows, and
@@ -280,7 +281,7 @@ class RerunLog:
             raise ValueError("rerun mode 'save' needs a path")
         self.mode = mode
         period = 1.0 / rate if rate > 0 else math.inf
-        # saving: few, large chunks (an .rrd writer keeps ~300 B per chunk until closed);
+        # saving: few, large chunks (an .rrd writer keeps ~1 kB per chunk until closed);
         # the time series are small rows, the spanwise lines large ones
         self.period = max(period, SAVE_PERIOD) if mode == "save" else period
         self.series_period = max(period, SAVE_SERIES_PERIOD) if mode == "save" else period
@@ -461,11 +462,14 @@ class RerunLog:
 
     def tick(self, max_age: float | None = None) -> None:
         """Send buffered rows that have waited ``max_age`` (default: their period) of wall
-        time, at most 5 s, so a live view keeps up when the input stops."""
+        time, at most 5 s in the live modes, so a live view keeps up when the input stops
+        (saving, the period itself: every chunk sent early is one more the .rrd writer's
+        index keeps until the file is closed)."""
         now = time.monotonic()
+        cap = math.inf if self.mode == "save" else 5.0
         for rows, period, send in ((self._series, self.series_period, self._send_series),
                                    (self._span, self.period, self._send_span)):
-            age = min(period if max_age is None else max_age, 5.0)
+            age = min(period if max_age is None else max_age, cap)
             if rows is not None and rows.size and now - rows.wall0 >= age:
                 send(*rows.take())
 
