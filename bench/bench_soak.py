@@ -3,16 +3,19 @@
 Run: .venv/bin/python bench/bench_soak.py [--minutes 60] [--rate 1000] [--every 0.25]
 
 kinematics_sim -> loads_node (record:=true, rerun_mode:=save) -> probe (this process), reliable
-QoS (depth 1000) on the kinematics and loads links, random ROS_DOMAIN_ID. After --warm-up
-seconds the resident memory of the node and of its output process is sampled every --every
-seconds with a random jitter (out of step with the output process's periodic, bounded swings:
-the MCAP chunk buffer cut every second, Rerun's batches every few seconds, so that they are
-noise and not an aliased slow wave); printed: one line per minute, the least-squares slope
-over all samples [MB/min] of each one's RSS and of its anonymous + shared resident memory
-(RssAnon + RssShmem: where a leak grows; file-backed pages of the libraries come and go with
-the kernel's reclaim), the loads lost at the probe (gaps in the stamps
-received), the node's recording_dropped and rerun_dropped_frames, and whether the bag and the
-.rrd finalize after SIGTERM (``rerun rrd verify``). CI variant: test/ros/test_soak.py.
+QoS (depth 1000) on the kinematics and loads links, random ROS_DOMAIN_ID; --stall seconds of
+SIGSTOP 10 s into the warm-up fill the node's input history and event queue once, as in the CI
+soak. After --warm-up seconds the resident memory of the node and of its output process is
+sampled every --every seconds with a random jitter (out of step with the output process's
+periodic, bounded swings: the MCAP chunk buffer cut every second, Rerun's batches every few
+seconds, so that they are noise and not an aliased slow wave); printed: one line per minute,
+the least-squares slope over all samples [MB/min] and that of the floor
+(``floor_slope_mb_per_min``: the smallest sample of each 10 s) of each one's RSS and of its
+anonymous + shared resident memory (RssAnon + RssShmem: where a leak grows; file-backed pages
+of the libraries come and go with the kernel's reclaim), the loads lost at the probe (gaps in
+the stamps received), the node's recording_dropped and rerun_dropped_frames, and whether the
+bag and the .rrd finalize after SIGTERM (``rerun rrd verify``). CI variant:
+test/ros/test_soak.py.
 """
 from __future__ import annotations
 
@@ -37,6 +40,9 @@ def main() -> None:
     ap.add_argument("--keep", action="store_true", help="keep the bag and .rrd")
     ap.add_argument("--outputs", choices=("both", "bag", "rrd"), default="both",
                     help="which outputs the node runs (one alone: where memory grows)")
+    ap.add_argument("--stall", type=float, default=2.0,
+                    help="seconds the node is stopped (SIGSTOP) 10 s into the warm-up, which "
+                         "fills its input history and event queue once (0: none)")
     ap.add_argument("--mappings", type=int, default=8, metavar="N",
                     help="print the N memory mappings of the node whose resident memory grew "
                          "most over the measured window (0: none)")
@@ -102,7 +108,12 @@ def main() -> None:
             ex.spin_once(timeout_sec=0.05)
         sim = T.Proc("kinematics_sim", T.sim_argv(rate=args.rate), env, base)
         procs.append(sim)
-        spin_for(args.warm_up)
+        if args.stall > 0:                     # as test/ros/test_soak.py
+            spin_for(10.0)
+            node.send(signal.SIGSTOP)
+            time.sleep(args.stall)
+            node.send(signal.SIGCONT)
+        spin_for(max(0.0, args.warm_up - (10.0 + args.stall if args.stall > 0 else 0.0)))
         node_ps = psutil.Process(node.pid)
         out_ps = next(c for c in node_ps.children()
                       if "ullt_ros.formats.outputs" in " ".join(c.cmdline()))
@@ -142,12 +153,13 @@ def main() -> None:
     tm = np.array(t) / 60.0
     r = np.array(rss)
     slopes = [float(np.polyfit(tm, r[:, j], 1)[0]) for j in range(4)]
+    floors = [T.floor_slope_mb_per_min(np.array(t), r[:, j]) for j in range(4)]
     span = int(round((got.max() - got.min()) * 1e-9 * args.rate)) + 1 if got.size else 0
     for label, j in (("RSS", 0), ("anon+shmem", 1)):
-        print(f"{label} slope: node {slopes[j]:+.3f} MB/min ({r[0, j]:.1f} -> {r[-1, j]:.1f} MB), "
-              f"output process {slopes[j + 2]:+.3f} MB/min ({r[0, j + 2]:.1f} -> "
-              f"{r[-1, j + 2]:.1f} MB), {len(t)} samples over {t[-1] / 60:.1f} min "
-              f"(target < 0.2 MB/min)")
+        print(f"{label} slope: node {slopes[j]:+.3f} MB/min (floor {floors[j]:+.3f}; "
+              f"{r[0, j]:.1f} -> {r[-1, j]:.1f} MB), output process {slopes[j + 2]:+.3f} MB/min "
+              f"(floor {floors[j + 2]:+.3f}; {r[0, j + 2]:.1f} -> {r[-1, j + 2]:.1f} MB), "
+              f"{len(t)} samples over {t[-1] / 60:.1f} min (target < 0.2 MB/min)")
     print(f"probe: {np.unique(got).size} loads of {span} stamps in the window, lost "
           f"{span - np.unique(got).size}; node recording_dropped "
           f"{d.get('recording_dropped')}, rerun_dropped_frames {d.get('rerun_dropped_frames')}, "

@@ -1,27 +1,27 @@
 """Soak: loads_node at 1 kHz with both outputs (record + Rerun save) for a few minutes, over
 real DDS, reliable QoS on the kinematics and loads links.
 
-After a warm-up (the output ring's pages touched, allocators settled, and the deep reliable
-histories of the links — allocated by Fast DDS one sample at a time as a reader lags, up to
-~0.5 MB for the 1000 kinematics samples — mostly grown) the resident memory of the node and of
-its output process is sampled every ``SAMPLE_EVERY`` seconds, with a random jitter; the least-
-squares slope over the samples must stay under ``SLOPE_LIMIT`` for the node. The leaks it
-guards against grew 4.5 MB/min (the first release) and 1.4-12 MB/min (the events executor's
-queue of a node behind its input, now bounded by load shedding). The 0.2 MB/min target is a
-one-hour figure (``bench/bench_soak.py --minutes 60``: flat at +0.02 MB/min for the first 27
-minutes); two minutes after a one-minute warm-up the node still settles (+0.03 to +0.30 MB/min
-measured on the 2-core CI machine: its heap and the lazily grown middleware histories), so this
-short window asserts 0.5. The output process must stay under ``OUTPUT_SLOPE_LIMIT``. With the
-bag alone the output process is flat (+0.05 MB/min measured: glibc's heap tuned and trimmed,
-see ``ullt_ros.formats.allocator``); Rerun's .rrd writer holds the growing file's index until
-it closes the file (+0.3 to +0.5 MB/min at 1 kHz, measured with ``bench/bench_soak.py --outputs
-rrd``), bounded by the recording's length and released at close. The slope asserted is that of
-the resident anonymous + shared memory (RssAnon + RssShmem: heap, buffers, the ring), where a
-leak grows; file-backed resident pages (the shared libraries' code, ~80 MB with Rerun) come and
-go as the kernel reclaims and re-reads them (proactive reclaim, e.g. DAMON) and are reported,
-not asserted. The output process has periodic, bounded swings (the MCAP chunk buffer, ~2 MB,
-cut every second; Rerun's batches every few seconds): sampling fast and out of step with them
-makes them noise around the trend, not an aliased slow wave that a fit would take for a slope.
+The warm-up brings the node to its steady state: the output ring's pages touched, the
+allocators settled, and, by a ``STALL``-second stop of the node (SIGSTOP) ``STALL_AT`` seconds
+in, the middleware's input history and the executor's event queue filled to their depth once,
+as a loaded machine's first stall would (Fast DDS allocates a history one sample at a time as
+the reader lags: without the stall, a VM that stalls during the window grew the node by
++0.7 MB/min in steps, then flat). Then the resident memory of the node and of its output
+process is sampled every ``SAMPLE_EVERY`` seconds, with a random jitter, and the slope of its
+floor (the least-squares line through the smallest sample of each 10 s:
+memory that is kept raises it, a buffer that comes and goes does not) must stay under
+``SLOPE_LIMIT`` = 0.2 MB/min for the node (+0.01 to +0.04 measured). The leaks it guards
+against grew 4.5 MB/min (the first release) and 1.4-12 MB/min (the events executor's queue of
+a node behind its input, now bounded by load shedding). The output process must stay under
+``OUTPUT_SLOPE_LIMIT``: its bag part is flat (+0.05 MB/min: glibc's heap tuned and trimmed,
+see ``ullt_ros.formats.allocator``), and Rerun's .rrd writer keeps ~1 kB per chunk until it
+closes the file (``bench/bench_rerun_memory.py``), +0.2 MB/min at 1 kHz, bounded by the
+recording's length. The slope asserted is that of the resident anonymous + shared memory
+(RssAnon + RssShmem: heap, buffers, the ring), where a leak grows; file-backed resident pages
+(the shared libraries' code, ~80 MB with Rerun) come and go as the kernel reclaims and re-reads
+them and are reported, not asserted. The output process has periodic, bounded swings (the MCAP
+chunk buffer, ~2 MB, cut every second; Rerun's batches every few seconds): sampling out of step
+with them and taking the floor keeps them out of the slope.
 The probe must receive every loads answer in the window (reliable QoS, deep histories) but
 those of the samples the node reports it skipped (over capacity, see
 ``ullt_ros.estimation.shedding``) or rejected: no silent loss. Zero loss at 1 kHz is a speed
@@ -40,33 +40,18 @@ import time
 import numpy as np
 import pytest
 
-from ullt_ros.ros.testing import DEPTH, Proc, diag_values, memory_mb, node_argv, \
-    random_domain, reliable, rerun_cli, ros_env, sim_argv
+from ullt_ros.ros.testing import DEPTH, Proc, diag_values, floor_slope_mb_per_min, \
+    memory_mb, node_argv, random_domain, reliable, rerun_cli, ros_env, sim_argv, \
+    slope_mb_per_min
 
 RATE = 1000.0
 WARM_UP = 60.0              # s before the first RSS sample
-STALL_AT, STALL = 10.0, 2.0  # s into the warm-up, s stopped: 2000 samples queue for the node
+STALL_AT, STALL = 10.0, 2.0  # s into the warm-up, s stopped (the sim's 1000-deep history
+#                              is delivered at once after it)
 MEASURE = float(os.environ.get("ULLT_SOAK_SECONDS", "120"))
 SAMPLE_EVERY = 0.25         # s between RSS samples (+- 40 % random jitter)
-OUTPUT_SLOPE_LIMIT = 1.0    # MB/min of the output process (Rerun's .rrd index grows)
-SLOPE_LIMIT = 0.5           # MB/min of the node over this short window (see the docstring)
-FLOOR_BLOCK = 10.0          # s per block of the floor slope
-
-
-def slope_mb_per_min(t, mb) -> float:
-    """Least-squares slope [MB/min] of memory samples [MB] at times t [s]."""
-    return float(np.polyfit(np.asarray(t, float) / 60.0, np.asarray(mb, float), 1)[0])
-
-
-def floor_slope_mb_per_min(t, mb, block: float = FLOOR_BLOCK) -> float:
-    """Slope [MB/min] of the memory's floor: the least-squares line through the smallest
-    sample of each ``block`` seconds (at the block's middle). Memory that is kept raises the
-    floor; a buffer that comes and goes (a bag chunk, a Rerun batch) does not."""
-    t, mb = np.asarray(t, float), np.asarray(mb, float)
-    idx = np.floor((t - t[0]) / block).astype(int)
-    blocks = np.unique(idx)
-    floor = np.array([mb[idx == b].min() for b in blocks])
-    return slope_mb_per_min(t[0] + (blocks + 0.5) * block, floor)
+OUTPUT_SLOPE_LIMIT = 1.0    # MB/min of the output process's floor (Rerun's .rrd index)
+SLOPE_LIMIT = 0.2           # MB/min of the node's floor
 
 
 @pytest.mark.timeout(int(WARM_UP + MEASURE + 150))

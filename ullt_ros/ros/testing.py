@@ -44,6 +44,28 @@ def memory_mb(pid: int, anon_only: bool = False) -> tuple[float, float]:
     return kb["VmRSS"] / 1e3, (kb["RssAnon"] + shmem) / 1e3
 
 
+#: s per block of ``floor_slope_mb_per_min``
+FLOOR_BLOCK = 10.0
+
+
+def slope_mb_per_min(t, mb) -> float:
+    """Least-squares slope [MB/min] of memory samples [MB] at times t [s]."""
+    import numpy as np
+    return float(np.polyfit(np.asarray(t, float) / 60.0, np.asarray(mb, float), 1)[0])
+
+
+def floor_slope_mb_per_min(t, mb, block: float = FLOOR_BLOCK) -> float:
+    """Slope [MB/min] of the memory's floor: the least-squares line through the smallest
+    sample of each ``block`` seconds (at the block's middle). Memory that is kept raises the
+    floor; a buffer that comes and goes (a bag chunk, a Rerun batch) does not."""
+    import numpy as np
+    t, mb = np.asarray(t, float), np.asarray(mb, float)
+    idx = np.floor((t - t[0]) / block).astype(int)
+    blocks = np.unique(idx)
+    floor = np.array([mb[idx == b].min() for b in blocks])
+    return slope_mb_per_min(t[0] + (blocks + 0.5) * block, floor)
+
+
 def ros_env(domain: int) -> dict:
     env = dict(os.environ)
     env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
