@@ -145,7 +145,9 @@ def test_barrage_survived_nothing_false_and_loads_equal_a_fresh_node(ros, mode):
                 "-p", f"joint_states_topic:=/{name}_js", "-p", "diagnostics_period:=0.5",
                 *(["-p", "record:=true", "-p", f"record_path:={logs}/{name}_bag"]
                   if os.environ.get("FUZZ_RECORD") else []),
-                *reliable(f"/{name}_js"), depth=10000)
+                *reliable(f"/{name}_js"),
+                # answers come in bursts as the probe sends: a history that holds them all
+                *reliable(f"/{name}/loads", "publisher", 10000), depth=10000)
         for key, name in names.items():
             assert procs[key].wait_log("ready:", 60), procs[key].log()[-3000:]
             node.create_subscription(WingLoads, f"/{name}/loads",
