@@ -1,5 +1,6 @@
-"""What the .rrd writer keeps in memory: resident memory per Rerun chunk and per minute of a 1 kHz
-stream, through the output process's own Rerun path (prints figures, asserts nothing).
+"""What Rerun's .rrd writer holds while a file is open: resident memory per minute of a 1 kHz
+stream and per chunk, through the output process's own Rerun path (prints figures, asserts
+nothing).
 
 Run: .venv/bin/python bench/bench_rerun_memory.py [--minutes 10] [--warm-up 1]
 
@@ -11,10 +12,11 @@ Rerun's allocator returns freed pages at once), as it does. Sample time runs fas
 time here (nothing waits), so an hour of 1 kHz takes a few minutes. After --warm-up minutes of
 sample time the anonymous resident memory (RssAnon) is sampled every 10 s of sample time;
 printed: its least-squares slope per minute of 1 kHz sample time, the chunks sent
-(``send_columns`` calls, counted on the real stream) and the growth per chunk. The last is what
-the writer's footer index keeps per chunk until the file is closed; memory per minute is that
-times the chunks per minute, which ``SAVE_PERIOD``, ``SAVE_SERIES_PERIOD`` and ``batch_rows``
-set (``formats.rerun_view``: the trade against ``rerun rrd verify`` time).
+(``send_columns`` calls, counted on the real stream) and the growth per chunk sent. The writer
+keeps a footer index entry per chunk until the file is closed, which is why the chunks are few
+(``SAVE_PERIOD``, ``SAVE_SERIES_PERIOD``, ``batch_rows``, traded against ``rerun rrd verify``
+time), but it is not the whole growth: with half the chunks (periods 8 s and 20 s) the slope
+stayed at +0.12 MB/min (17 Dec 2026), and tracemalloc sees no Python object grow.
 """
 from __future__ import annotations
 
@@ -98,7 +100,7 @@ def main() -> None:
           f"time after {args.warm_up:g} min (run in {wall:.0f} s; {size:.0f} MB .rrd)")
     print(f"    RssAnon {mb[0]:.1f} -> {mb[-1]:.1f} MB: slope {slope:+.3f} MB/min; "
           f"{per_min:.0f} chunks/min ({ch[-1]} in all): {slope * 1e6 / per_min:,.0f} B per "
-          f"chunk kept until the file is closed")
+          f"chunk sent")
 
 
 if __name__ == "__main__":

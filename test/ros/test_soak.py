@@ -14,9 +14,9 @@ memory that is kept raises it, a buffer that comes and goes does not) must stay 
 against grew 4.5 MB/min (the first release) and 1.4-12 MB/min (the events executor's queue of
 a node behind its input, now bounded by load shedding). The output process must stay under
 ``OUTPUT_SLOPE_LIMIT``: its bag part is flat (+0.05 MB/min: glibc's heap tuned and trimmed,
-see ``ullt_ros.formats.allocator``), and Rerun's .rrd writer keeps ~1 kB per chunk until it
-closes the file (``bench/bench_rerun_memory.py``), +0.2 MB/min at 1 kHz, bounded by the
-recording's length. The slope asserted is that of the resident anonymous + shared memory
+see ``ullt_ros.formats.allocator``), and Rerun's native .rrd writer grows while its file is
+open (+0.11 to +0.16 MB/min alone, ``bench/bench_rerun_memory.py``; +0.2 MB/min for the
+process at 1 kHz). The slope asserted is that of the resident anonymous + shared memory
 (RssAnon + RssShmem: heap, buffers, the ring), where a leak grows; file-backed resident pages
 (the shared libraries' code, ~80 MB with Rerun) come and go as the kernel reclaims and re-reads
 them and are reported, not asserted. The output process has periodic, bounded swings (the MCAP

@@ -13,8 +13,8 @@ with ``send_columns``, one chunk per entity:
   (f = k U / (pi cbar), harmonic mode), at least ``SNAPSHOTS_PER_CYCLE`` per cycle;
 * sent every ``1/rate`` seconds of sample time (live modes, ``rate`` = rerun_rate) or, saving,
   every ``SAVE_PERIOD`` (spanwise, at most ``batch_rows`` rows) and ``SAVE_SERIES_PERIOD``
-  (time series) seconds: an .rrd writer keeps ~1 kB per chunk in memory until it is
-  closed (its footer index; ``bench/bench_rerun_memory.py``), so a long recording needs
+  (time series) seconds: an .rrd writer keeps a few hundred bytes per chunk in memory
+  until it is closed (its footer index; ``bench/bench_rerun_memory.py``), so a long recording needs
   few, large chunks (``rerun rrd verify`` time grows with the rows of a line-strip chunk,
   hence the spanwise bound); saving, rows wait their full period of wall time too.
 
@@ -281,7 +281,7 @@ class RerunLog:
             raise ValueError("rerun mode 'save' needs a path")
         self.mode = mode
         period = 1.0 / rate if rate > 0 else math.inf
-        # saving: few, large chunks (an .rrd writer keeps ~1 kB per chunk until closed);
+        # saving: few, large chunks (an .rrd writer keeps ~300 B per chunk until closed);
         # the time series are small rows, the spanwise lines large ones
         self.period = max(period, SAVE_PERIOD) if mode == "save" else period
         self.series_period = max(period, SAVE_SERIES_PERIOD) if mode == "save" else period
