@@ -129,7 +129,7 @@ def profile_replay(records, tmp: Path) -> None:
     import cProfile
     import pstats
     from ullt_ros.formats.cdr import decode_kinematics
-    from ullt_ros.formats.messages import LOADS_TYPE, kinematics_sample
+    from ullt_ros.formats.messages import LOADS_TYPE, MODEL_TYPE, kinematics_sample, model_bytes
     from ullt_ros.formats.outputs import BAG, RERUN, Outputs, RerunConfig
     from ullt_ros.pipeline import LoadsPipeline
     from ullt_ros.estimation.estimator import LoadEstimator
@@ -146,7 +146,10 @@ def profile_replay(records, tmp: Path) -> None:
         out = Outputs(str(tmp / f"profile_bag_{mode}"),
                       RerunConfig("save", str(tmp / f"profile_{mode}.rrd")), lossless=True)
         lid = out.add_topic("/loads_node/loads", LOADS_TYPE)
+        mid = out.add_topic("/loads_node/model", MODEL_TYPE)
         out.wait_ready()
+        out.write(mid, model_bytes(est.info, records[0].log_time_ns, values["frame_id"]),
+                  records[0].log_time_ns, BAG | RERUN)         # first, as replay does
         ns = dict(decode=0, estimate=0, serialize=0, hand_off=0)
         n = 0
         for rec in records:
@@ -186,8 +189,17 @@ def profile_replay(records, tmp: Path) -> None:
         stats = pstats.Stats(prof).stats                             # type: ignore[attr-defined]
         rows = sorted(stats.items(), key=lambda kv: -kv[1][2])[:6]
         print("      estimate by internal time (cProfile, inflated by its own overhead): "
-              + "; ".join(f"{fn} {tot / len(decoded) * 1e6:.1f}"
+              + "; ".join(f"{fn} {tot / n * 1e6:.1f}"
                           for (_, _, fn), (_, _, tot, _, _) in rows))
+        rest = (total - ns["estimate"]) / 1e3 / n             # every stage but the estimate
+        budget = 1e6 / TARGET_REPLAY
+        print(f"      without the estimate the other stages take {rest:.1f} us a sample: "
+              + (f"over the {budget:.0f} us budget by themselves, so a per-sample loop cannot "
+                 f"meet {TARGET_REPLAY:,.0f}/s; it needs array-at-a-time stages (a vectorized "
+                 f"decode of the fixed-layout messages, the estimator stepped over blocks of "
+                 f"samples, one serialization and hand-off per block)" if rest >= budget else
+                 f"the estimate must fit in {budget - rest:.1f} us, "
+                 f"{ns['estimate'] / 1e3 / n / max(budget - rest, 1e-9):.1f}x less than now"))
 
 
 def synthetic_loads(n: int, u: float = 1.0):

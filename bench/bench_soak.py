@@ -4,17 +4,17 @@ Run: .venv/bin/python bench/bench_soak.py [--minutes 60] [--rate 1000] [--every 
 
 kinematics_sim -> loads_node (record:=true, rerun_mode:=save) -> probe (this process), reliable
 QoS (depth 1000) on the kinematics and loads links, random ROS_DOMAIN_ID; --stall seconds of
-SIGSTOP 10 s into the warm-up fill the node's input history and event queue once, as in the CI
-soak. After --warm-up seconds the resident memory of the node and of its output process is
-sampled every --every seconds with a random jitter (out of step with the output process's
-periodic, bounded swings: the MCAP chunk buffer cut every second, Rerun's batches every few
-seconds, so that they are noise and not an aliased slow wave); printed: one line per minute,
-the least-squares slope over all samples [MB/min] and that of the floor
-(``floor_slope_mb_per_min``: the smallest sample of each 10 s) of each one's RSS and of its
-anonymous + shared resident memory (RssAnon + RssShmem: where a leak grows; file-backed pages
-of the libraries come and go with the kernel's reclaim), the loads lost at the probe (gaps in
-the stamps received), the node's recording_dropped and rerun_dropped_frames, and whether the
-bag and the .rrd finalize after SIGTERM (``rerun rrd verify``). CI variant:
+SIGSTOP 10 s into the warm-up fill the node's input history once (the sim's reliable history
+arrives at once after it), as in the CI soak. After --warm-up seconds the resident memory of
+the node and of its output process is sampled every --every seconds with a random jitter (out
+of step with the output process's periodic, bounded swings: the MCAP chunk buffer cut every
+second, Rerun's batches every few seconds, so that they are noise and not an aliased slow
+wave); printed: one line per minute, the least-squares slope over all samples [MB/min] and that
+of the floor (``floor_slope_mb_per_min``: the smallest sample of each 10 s) of each one's RSS
+and of its anonymous + shared resident memory (RssAnon + RssShmem: where a leak grows; file-
+backed pages of the libraries come and go with the kernel's reclaim), the loads lost at the
+probe (gaps in the stamps received), the node's recording_dropped and rerun_dropped_frames, and
+whether the bag and the .rrd finalize after SIGTERM (``rerun rrd verify``). CI variant:
 test/ros/test_soak.py.
 """
 from __future__ import annotations
@@ -41,8 +41,9 @@ def main() -> None:
     ap.add_argument("--outputs", choices=("both", "bag", "rrd"), default="both",
                     help="which outputs the node runs (one alone: where memory grows)")
     ap.add_argument("--stall", type=float, default=2.0,
-                    help="seconds the node is stopped (SIGSTOP) 10 s into the warm-up, which "
-                         "fills its input history and event queue once (0: none)")
+                    help="seconds the node is stopped (SIGSTOP) 10 s into the warm-up (at most "
+                         "half of it): the sim's reliable history then arrives at once and "
+                         "fills the node's input history (0: none)")
     ap.add_argument("--mappings", type=int, default=8, metavar="N",
                     help="print the N memory mappings of the node whose resident memory grew "
                          "most over the measured window (0: none)")
@@ -108,12 +109,13 @@ def main() -> None:
             ex.spin_once(timeout_sec=0.05)
         sim = T.Proc("kinematics_sim", T.sim_argv(rate=args.rate), env, base)
         procs.append(sim)
+        stall_at = min(10.0, args.warm_up / 2)
         if args.stall > 0:                     # as test/ros/test_soak.py
-            spin_for(10.0)
+            spin_for(stall_at)
             node.send(signal.SIGSTOP)
             time.sleep(args.stall)
             node.send(signal.SIGCONT)
-        spin_for(max(0.0, args.warm_up - (10.0 + args.stall if args.stall > 0 else 0.0)))
+        spin_for(max(0.0, args.warm_up - (stall_at + args.stall if args.stall > 0 else 0.0)))
         node_ps = psutil.Process(node.pid)
         out_ps = next(c for c in node_ps.children()
                       if "ullt_ros.formats.outputs" in " ".join(c.cmdline()))
@@ -187,8 +189,9 @@ def main() -> None:
 
 
 def mappings_kb(pid: int) -> dict[str, int]:
-    """Resident kB per memory mapping of a process (/proc/pid/smaps), keyed by address range
-    and name: glibc's thread arenas are the unnamed ones, the main heap is [heap]."""
+    """Resident kB per memory mapping of a process (/proc/pid/smaps), keyed by start address
+    and name (a heap that grows keeps its start): glibc's thread arenas are the unnamed ones,
+    the main heap is [heap]."""
     out: dict[str, int] = {}
     key = ""
     with open(f"/proc/{pid}/smaps") as f:
@@ -196,7 +199,7 @@ def mappings_kb(pid: int) -> dict[str, int]:
             first = line.split(None, 1)[0]
             if "-" in first and not first.endswith(":"):
                 parts = line.split()
-                key = f"{parts[0]} {parts[5] if len(parts) > 5 else '[anon]'}"
+                key = f"{parts[0].split('-')[0]} {parts[5] if len(parts) > 5 else '[anon]'}"
             elif first == "Rss:":
                 out[key] = int(line.split()[1])
     return out

@@ -3,27 +3,28 @@ real DDS, reliable QoS on the kinematics and loads links.
 
 The warm-up brings the node to its steady state: the output ring's pages touched, the
 allocators settled, and, by a ``STALL``-second stop of the node (SIGSTOP) ``STALL_AT`` seconds
-in, the middleware's input history and the executor's event queue filled to their depth once,
-as a loaded machine's first stall would (Fast DDS allocates a history one sample at a time as
-the reader lags: without the stall, a VM that stalls during the window grew the node by
-+0.7 MB/min in steps, then flat). Then the resident memory of the node and of its output
+in, its middleware input history filled to its depth once, as a loaded machine's first stall
+would: the sim's reliable history (1000 samples) arrives at once after it, with an executor
+event each (Fast DDS allocates a history one sample at a time as the reader lags: without the
+stall, a VM that stalls during the window grew the node by +0.7 MB/min in steps, then flat). A
+stall longer than the sim's history, or a node saturated for ``max_behind`` seconds, could
+still step the floor in the window. Then the resident memory of the node and of its output
 process is sampled every ``SAMPLE_EVERY`` seconds, with a random jitter, and the slope of its
-floor (the least-squares line through the smallest sample of each 10 s:
-memory that is kept raises it, a buffer that comes and goes does not) must stay under
-``SLOPE_LIMIT`` = 0.2 MB/min for the node (+0.01 to +0.04 measured). The leaks it guards
-against grew 4.5 MB/min (the first release) and 1.4-12 MB/min (the events executor's queue of
-a node behind its input, now bounded by load shedding). The output process must stay under
-``OUTPUT_SLOPE_LIMIT``: its bag part is flat (+0.05 MB/min: glibc's heap tuned and trimmed,
-see ``ullt_ros.formats.allocator``), and Rerun's native .rrd writer grows while its file is
-open (+0.11 to +0.16 MB/min alone, ``bench/bench_rerun_memory.py``; +0.2 MB/min for the
-process at 1 kHz). The slope asserted is that of the resident anonymous + shared memory
-(RssAnon + RssShmem: heap, buffers, the ring), where a leak grows; file-backed resident pages
-(the shared libraries' code, ~80 MB with Rerun) come and go as the kernel reclaims and re-reads
-them and are reported, not asserted. The output process has periodic, bounded swings (the MCAP
-chunk buffer, ~2 MB, cut every second; Rerun's batches every few seconds): sampling out of step
-with them and taking the floor keeps them out of the slope.
-The probe must receive every loads answer in the window (reliable QoS, deep histories) but
-those of the samples the node reports it skipped (over capacity, see
+floor (the least-squares line through the smallest sample of each 10 s: memory that is kept
+raises it, a buffer that comes and goes does not) must stay under ``SLOPE_LIMIT`` for the node
+(+0.01 to +0.04 MB/min measured). The leaks it guards against grew 4.5 MB/min (the first
+release) and 1.4-12 MB/min (the events executor's queue of a node behind its input, now bounded
+by load shedding). The output process must stay under ``OUTPUT_SLOPE_LIMIT``: its bag part is
+flat (+0.05 MB/min: glibc's heap tuned and trimmed, see ``ullt_ros.formats.allocator``), and
+Rerun's native .rrd writer grows while its file is open (+0.11 to +0.16 MB/min alone,
+``bench/bench_rerun_memory.py``; the process +0.2 MB/min at 1 kHz). The slope asserted is that
+of the resident anonymous + shared memory (RssAnon + RssShmem: heap, buffers, the ring), where
+a leak grows; file-backed resident pages (the shared libraries' code, ~80 MB with Rerun) come
+and go as the kernel reclaims and re-reads them and are reported, not asserted. The output
+process has periodic, bounded swings (the MCAP chunk buffer, ~2 MB, cut every second; Rerun's
+batches every few seconds): sampling out of step with them and taking the floor keeps them out
+of the slope. The probe must receive every loads answer in the window (reliable QoS, deep
+histories) but those of the samples the node reports it skipped (over capacity, see
 ``ullt_ros.estimation.shedding``) or rejected: no silent loss. Zero loss at 1 kHz is a speed
 figure, measured by ``bench/bench_soak.py`` and ``bench/bench_node.py``, not asserted here. The
 outputs may drop frames they cannot keep up with (counted; at most 1 % here), and after SIGTERM

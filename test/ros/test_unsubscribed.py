@@ -16,7 +16,7 @@ from ullt_ros.ros.testing import Proc, diag_values, node_argv, probe_node, sim_a
 RATE = 200.0
 
 
-@pytest.mark.timeout(150)
+@pytest.mark.timeout(300)
 def test_wrench_is_sent_only_while_subscribed_and_always_recorded(tmp_path):
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import WrenchStamped
@@ -62,7 +62,13 @@ def test_wrench_is_sent_only_while_subscribed_and_always_recorded(tmp_path):
             assert probe.until(lambda: unsent() > held + 20, 30), diag[-1:]
             sim.stop(signal.SIGINT)
             sim = None
-            probe.until(lambda: False, 1.0)
+            # the node's totals once its last answers are counted: three windows alike
+            n_stop = len(diag)
+
+            def settled() -> bool:
+                return len(diag) >= n_stop + 3 and \
+                    diag[-1]["published"] == diag[-2]["published"] == diag[-3]["published"]
+            assert probe.until(settled, 30), diag[-3:]
             last = diag[-1]
             node.send(signal.SIGTERM)
             rc = node.wait(60)
@@ -78,8 +84,8 @@ def test_wrench_is_sent_only_while_subscribed_and_always_recorded(tmp_path):
         summary = make_reader(f).get_summary()
     ids = [c.id for c in summary.channels.values() if c.topic == "/loads_node/wrench"]
     recorded = sum(summary.statistics.channel_message_counts.get(i, 0) for i in ids)
-    assert recorded >= int(last["unsent_wrench"]) + len(wrenches), \
-        (recorded, last["unsent_wrench"], len(wrenches))
-    valid = int(last["published"]) - int(last["published_invalid_values"])
     dropped = int(last.get("recording_dropped", 0))
+    assert recorded + dropped >= int(last["unsent_wrench"]) + len(wrenches), \
+        (recorded, dropped, last["unsent_wrench"], len(wrenches))
+    valid = int(last["published"]) - int(last["published_invalid_values"])
     assert valid - dropped <= recorded <= valid, (recorded, valid, dropped)

@@ -281,8 +281,9 @@ class RerunLog:
             raise ValueError("rerun mode 'save' needs a path")
         self.mode = mode
         period = 1.0 / rate if rate > 0 else math.inf
-        # saving: few, large chunks (an .rrd writer keeps ~300 B per chunk until closed);
-        # the time series are small rows, the spanwise lines large ones
+        # saving: few, large chunks (an .rrd writer keeps an index entry per chunk until it
+        # is closed: module docstring); the time series are small rows, the spanwise lines
+        # large ones
         self.period = max(period, SAVE_PERIOD) if mode == "save" else period
         self.series_period = max(period, SAVE_SERIES_PERIOD) if mode == "save" else period
         self.stations = None if stations is None else np.asarray(stations, dtype=float)

@@ -62,6 +62,8 @@ def floor_slope_mb_per_min(t, mb, block: float = FLOOR_BLOCK) -> float:
     t, mb = np.asarray(t, float), np.asarray(mb, float)
     idx = np.floor((t - t[0]) / block).astype(int)
     blocks = np.unique(idx)
+    if blocks.size < 2:
+        raise ValueError(f"a floor slope needs samples over two blocks of {block:g} s at least")
     floor = np.array([mb[idx == b].min() for b in blocks])
     return slope_mb_per_min(t[0] + (blocks + 0.5) * block, floor)
 
