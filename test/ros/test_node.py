@@ -104,6 +104,7 @@ class Diag:
 @pytest.fixture(scope="class")
 def stream(ros):
     node = ros.node
+    # (each node's answers in a history deep enough for a probe that lags on a slow VM)
     common = ["-p", f"default_speed:={U}", "-p", "diagnostics_period:=0.25"]
     procs = []
     data = {n: [] for n in ("loads_node", "loads_ss", "loads_js")}
@@ -114,14 +115,15 @@ def stream(ros):
                                          kin.append, qos_profile_sensor_data))
     diag = Diag(node)
     try:
-        procs.append(start_loads_node("loads_node", ros.env, ros.log_dir, *common))
+        procs.append(start_loads_node("loads_node", ros.env, ros.log_dir, *common,
+                                      *reliable("/loads_node/loads", "publisher", 1000)))
         procs.append(start_loads_node(
             "loads_ss", ros.env, ros.log_dir, *common, "-p", "estimator_mode:=state_space",
             "-r", "/loads_ss/kinematics:=/loads_node/kinematics",
-            *reliable("/loads_node/kinematics")))
+            *reliable("/loads_node/kinematics"), *reliable("/loads_ss/loads", "publisher", 1000)))
         procs.append(start_loads_node(
             "loads_js", ros.env, ros.log_dir, *common, "-p", "joint_states_topic:=/js",
-            *reliable("/js")))
+            *reliable("/js"), *reliable("/loads_js/loads", "publisher", 1000)))
         if not spin_until(node, lambda: all(diag.get(n) for n in data), 30):
             _fail_with_logs("loads_node instances did not come up", *procs)
         sim = start_sim("sim", ros.env, ros.log_dir,

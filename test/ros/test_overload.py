@@ -66,8 +66,8 @@ def test_overload_is_shed_and_said(tmp_path):
             node.stop(signal.SIGKILL, timeout=5)
     during = [d for t, d in diag if t0 <= t <= t0 + MEASURE]
     # /diagnostics kept coming (the unbounded queue held the timer back: none at all in 60 s);
-    # one in 7 s at least, as a stalling VM delays them (3 in 20 s seen, 16 when idle)
-    assert len(during) >= 0.15 * MEASURE, (len(during), log[-2000:])
+    # one in 10 s at least, as a stalling VM delays them (2 and 3 in 20 s seen, 16 when idle)
+    assert len(during) >= 0.1 * MEASURE, (len(during), log[-2000:])
     # bounded memory (the unbounded queue grew ~4 MB in this span at 3 kHz)
     keys = ("received", "input_busy", "input_kept", "skipped_overload", "_message")
     assert mem1 - mem0 < 1.5, (mem0, mem1, [{k: d.get(k) for k in keys} for d in during[::4]])

@@ -282,12 +282,12 @@ class LoadsNode(Node):
         self._record(key, data, stamp_ns)
 
     def _is_listened(self, key: str, pub) -> bool:
-        """Whether ``pub`` has a matched subscription: asked at every message while it has
-        none (the first message after a match is sent, as without this check), and at most
-        every SUBSCRIBER_CHECK s while it has (a subscription that goes is noticed then)."""
+        """Whether ``pub`` has a matched subscription, asked at most every SUBSCRIBER_CHECK s
+        (asking costs more than a publish when the graph is busy): a subscription that comes
+        gets its first answer that much later at most, one that goes is noticed then."""
         entry = self._listened[key]
         now = time.monotonic()
-        if not entry[1] or now - entry[0] >= SUBSCRIBER_CHECK:
+        if now - entry[0] >= SUBSCRIBER_CHECK:
             entry[0], entry[1] = now, pub.get_subscription_count() > 0
         return entry[1]
 
