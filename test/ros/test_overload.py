@@ -19,7 +19,8 @@ import time
 
 import pytest
 
-from ullt_ros.ros.testing import Proc, diag_values, memory_mb, node_argv, probe_node, sim_argv
+from ullt_ros.ros.testing import Proc, bag_message_count, collect_diagnostics, memory_mb, \
+    node_argv, probe_node, sim_argv
 
 RATE = 4000.0
 WARM_UP, MEASURE = 6.0, 20.0
@@ -27,16 +28,9 @@ WARM_UP, MEASURE = 6.0, 20.0
 
 @pytest.mark.timeout(150)
 def test_overload_is_shed_and_said(tmp_path):
-    from diagnostic_msgs.msg import DiagnosticArray
     bag = tmp_path / "bag"
     with probe_node("overload_probe") as (probe, env):
-        diag: list = []
-
-        def on_diag(msg):
-            d = diag_values(msg, "loads_node")
-            if d is not None:
-                diag.append((time.monotonic(), d))
-        probe.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
+        diag = collect_diagnostics(probe, timed=True)
         node = Proc("loads_node", node_argv("loads_node", "-p", "record:=true",
                                             "-p", f"record_path:={bag}",
                                             "-p", "max_behind:=0.5"), env, tmp_path)
@@ -79,11 +73,7 @@ def test_overload_is_shed_and_said(tmp_path):
           f"{mem1:.1f} MB, {len(during)} diagnostics in {MEASURE:g} s")
     # everything received is in the bag, skipped samples included
     assert rc == 0 and "bag closed" in log, log[-3000:]
-    from mcap.reader import make_reader
-    with open(next(bag.glob("*.mcap")), "rb") as f:
-        summary = make_reader(f).get_summary()
-    kin = [c.id for c in summary.channels.values() if c.topic == "/loads_node/kinematics"]
-    recorded = sum(summary.statistics.channel_message_counts.get(i, 0) for i in kin)
+    recorded = bag_message_count(bag, "/loads_node/kinematics")
     dropped = int(last.get("recording_dropped", 0))    # the recorder's own, counted
     assert int(last["received"]) - dropped <= recorded <= int(last["received"]), \
         (recorded, last["received"], dropped)

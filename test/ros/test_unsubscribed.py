@@ -11,25 +11,19 @@ import signal
 
 import pytest
 
-from ullt_ros.ros.testing import Proc, diag_values, node_argv, probe_node, sim_argv
+from ullt_ros.ros.testing import Proc, bag_message_count, collect_diagnostics, node_argv, \
+    probe_node, sim_argv
 
 RATE = 200.0
 
 
 @pytest.mark.timeout(300)
 def test_wrench_is_sent_only_while_subscribed_and_always_recorded(tmp_path):
-    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import WrenchStamped
     from ullt_msgs.msg import WingLoads
     bag = tmp_path / "bag"
     with probe_node("unsubscribed_probe") as (probe, env):
-        diag: list = []
-
-        def on_diag(msg):
-            d = diag_values(msg, "loads_node")
-            if d is not None:
-                diag.append(d)
-        probe.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
+        diag = collect_diagnostics(probe)
         loads: list = []
         probe.create_subscription(WingLoads, "/loads_node/loads", loads.append, 100)
         node = Proc("loads_node", node_argv("loads_node", "-p", "record:=true",
@@ -79,11 +73,7 @@ def test_wrench_is_sent_only_while_subscribed_and_always_recorded(tmp_path):
             node.stop(signal.SIGKILL, timeout=5)
     assert rc == 0 and "bag closed" in log, log[-3000:]
     # every wrench is in the bag, sent or not
-    from mcap.reader import make_reader
-    with open(next(bag.glob("*.mcap")), "rb") as f:
-        summary = make_reader(f).get_summary()
-    ids = [c.id for c in summary.channels.values() if c.topic == "/loads_node/wrench"]
-    recorded = sum(summary.statistics.channel_message_counts.get(i, 0) for i in ids)
+    recorded = bag_message_count(bag, "/loads_node/wrench")
     dropped = int(last.get("recording_dropped", 0))
     assert recorded + dropped >= int(last["unsent_wrench"]) + len(wrenches), \
         (recorded, dropped, last["unsent_wrench"], len(wrenches))

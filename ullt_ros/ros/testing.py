@@ -240,6 +240,30 @@ def spin_future(node, future, timeout: float):
     return future.result()
 
 
+def collect_diagnostics(probe, node_name: str = "loads_node", timed: bool = False) -> list:
+    """Subscribe ``probe`` to /diagnostics; returns the list that fills with ``node_name``'s
+    key/values (``(monotonic s, values)`` pairs with ``timed``)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    out: list = []
+
+    def on_diag(msg):
+        d = diag_values(msg, node_name)
+        if d is not None:
+            out.append((time.monotonic(), d) if timed else d)
+    probe.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
+    return out
+
+
+def bag_message_count(bag, topic: str) -> int:
+    """Messages on ``topic`` in a finalized bag folder's MCAP (its summary statistics)."""
+    from mcap.reader import make_reader
+    with open(next(Path(bag).glob("*.mcap")), "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and summary.statistics is not None, f"{bag}: not finalized"
+    counts = summary.statistics.channel_message_counts
+    return sum(int(counts.get(c.id, 0)) for c in summary.channels.values() if c.topic == topic)
+
+
 def fit_first_harmonic(t, y, omega, t_ref):
     """Least squares y ~ c0 + Re(A e^{i omega (t - t_ref)}); returns complex A."""
     import numpy as np
