@@ -123,7 +123,7 @@ def bench_replay(n: int) -> None:
 def profile_replay(records, tmp: Path) -> None:
     """Where a replay's time goes, per sample and stage (the replay loop's own stages, timed
     one by one with perf_counter_ns around each): decode, estimate (``LoadEstimator.push``),
-    serialize (WingLoads + WrenchStamped), hand-off to the output process (bag + .rrd,
+    serialize (WingLoads: replay writes no wrench), hand-off to the output process (bag + .rrd,
     lossless) and its finalize; then the estimator's own functions by internal time
     (cProfile, a second pass), per estimator mode."""
     import cProfile
@@ -142,7 +142,7 @@ def profile_replay(records, tmp: Path) -> None:
     for mode in ("state_space", "harmonic"):
         values = dict(P.defaults(), estimator_mode=mode)
         est = LoadEstimator(P.estimator_config(values))
-        pipe = LoadsPipeline(est, values["frame_id"], P.wrench_frame(values))
+        pipe = LoadsPipeline(est, values["frame_id"], wrench=None)       # as replay
         out = Outputs(str(tmp / f"profile_bag_{mode}"),
                       RerunConfig("save", str(tmp / f"profile_{mode}.rrd")), lossless=True)
         lid = out.add_topic("/loads_node/loads", LOADS_TYPE)

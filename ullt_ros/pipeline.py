@@ -53,15 +53,16 @@ class Output:
     """What one sample produces: the estimate and the serialized messages."""
     estimate: LoadEstimate
     loads: bytes                # ullt_msgs/WingLoads
-    wrench: bytes | None        # geometry_msgs/WrenchStamped (valid estimates only)
+    wrench: bytes | None        # geometry_msgs/WrenchStamped (valid estimates only, if asked)
 
 
 class LoadsPipeline:
     """``process(sample)``: estimate and serialize. Raises ``RejectedSample`` (nothing is
-    produced) for a sample the estimator refuses."""
+    produced) for a sample the estimator refuses. ``wrench`` None: no WrenchStamped is
+    serialized (replay, which does not write one)."""
 
     def __init__(self, estimator: LoadEstimator, frame_id: str = "wing",
-                 wrench: WrenchFrame = WrenchFrame()):
+                 wrench: WrenchFrame | None = WrenchFrame()):
         self.estimator = estimator
         self.frame_id = frame_id
         self.wrench = wrench
@@ -73,7 +74,7 @@ class LoadsPipeline:
         """The messages of an estimate of ``sample`` (``process`` without the estimate)."""
         frame = sample.frame_id or self.frame_id
         wrench = None
-        if e.valid:
+        if e.valid and self.wrench is not None:
             force, torque = wing_wrench(e, self.wrench.reference)
             sec, nsec = divmod(e.stamp_ns, NS_PER_S)
             wrench = encode_wrench(sec, nsec, self.wrench.frame_id or frame, force, torque)

@@ -178,3 +178,30 @@ def test_encode_wrench_roundtrip_through_rclpy(frame):
     ref = WrenchStamped()
     ref.header.frame_id = frame
     assert len(serialize_message(ref)) == len(encode_wrench(sec, nsec, frame, force, torque))
+
+
+@pytest.mark.parametrize("mode", ["harmonic", "state_space"])
+def test_loads_arrays_have_one_entry_per_station_valid_or_not(mode):
+    """WingLoads.msg: cl, cm, lesp, chordwise_force, suction and lev_flags have one entry per
+    station in every answer (NaN when not valid); lesp_amplitude that many or none. (Invalid
+    answers once carried a single NaN for chordwise_force and suction.)"""
+    from ullt_ros.estimation.estimator import LoadEstimator
+    from ullt_ros.estimation.sample import Sample
+    from ullt_ros.formats.messages import loads_bytes
+    from ullt_ros.ros import params as P
+    est = LoadEstimator(P.estimator_config(dict(P.defaults(), default_speed=1.0,
+                                                estimator_mode=mode, n_stations=8)))
+    n = est.n_st
+    seen = set()
+    for i in range(500):
+        h = 0.005 * math.cos(2 * math.pi * 10.0 * i * 1e-3)
+        e = est.push(Sample(10**18 + i * 1_000_000, h, 0.0, 0.0, 1.0, (math.nan,) * 3,
+                            (math.nan,) * 3, math.nan, "wing"))
+        m = deserialize_message(loads_bytes(e, "wing"), WingLoads)
+        seen.add(m.valid)
+        for f in ("cl", "cm", "lesp", "chordwise_force", "suction", "lev_flags"):
+            assert len(getattr(m, f)) == n, (f, m.valid)
+        assert len(m.lesp_amplitude) in (0, n)
+        if not m.valid:
+            assert all(math.isnan(x) for x in m.chordwise_force) and not any(m.lev_flags)
+    assert seen == {False, True}

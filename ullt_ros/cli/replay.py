@@ -71,7 +71,7 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
     t_build = time.perf_counter()
     est = LoadEstimator(P.estimator_config(values))
     build_seconds = time.perf_counter() - t_build
-    pipe = LoadsPipeline(est, values["frame_id"], P.wrench_frame(values))
+    pipe = LoadsPipeline(est, values["frame_id"], wrench=None)     # (it writes no wrench)
     kin = [r for r in records if r.type_name == KINEMATICS_TYPE
            and (kinematics_topic is None or r.topic == kinematics_topic)]
     use_js = not kin or joint_states_topic is not None

@@ -483,7 +483,7 @@ class LoadEstimator:
             nan = np.full(n, np.nan)
             return LoadEstimate(t, math.nan, math.nan, math.nan, math.nan, nan, nan, nan,
                                 np.zeros(n, bool), False, _status(status or _WARMING_UP),
-                                U, k, freq, stamp_ns=stamp_ns, info=self.info)
+                                U, k, freq, stamp_ns=stamp_ns, info=self.info, ct=nan, cs=nan)
         cfg = self._config
         CL, CM = out[:2].tolist()
         cm = out[2 + n:2 + 2 * n]

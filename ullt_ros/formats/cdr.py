@@ -132,6 +132,11 @@ class _LoadsLayout:
         self.status = 4 + b.n
         b.add(b"\x00\x00\x00")
         self.template = b"".join(b.parts)
+        # the arrays' doubles as indexes of a float64 view of the body (every double is
+        # 8-aligned in it): one concatenation and one assignment fill all of them
+        self.index = np.concatenate([(off - 4) // 8 + np.arange(n)
+                                     for off, n in zip(self.arrays, sizes)]).astype(np.intp)
+        self.n_doubles = (len(self.template) - 4) // 8
 
 
 _LAYOUTS: dict = {}
@@ -144,23 +149,24 @@ def encode_loads(sec: int, nanosec: int, frame_id: str, *, mode: int, scalars, a
                  lev_flags, lev_warning: bool, status: int, valid: bool) -> bytes:
     """Serialize a ullt_msgs/WingLoads: ``scalars`` are the values of ``LOADS_SCALARS`` in
     order, ``arrays`` float sequences in the order of ``LOADS_ARRAYS``."""
-    arrays = [np.asarray(a, dtype=_F8) for a in arrays]
-    flags = np.asarray(lev_flags, dtype=_U8)
-    key = (frame_id, tuple([a.size for a in arrays]), flags.size)
+    key = (frame_id, tuple([len(a) for a in arrays]), len(lev_flags))
     lay = _LAYOUTS.get(key)
     if lay is None:
         if len(_LAYOUTS) > 256:
             _LAYOUTS.clear()
-        lay = _LAYOUTS[key] = _LoadsLayout(frame_id, key[1], flags.size)
+        lay = _LAYOUTS[key] = _LoadsLayout(frame_id, key[1], key[2])
     buf = bytearray(lay.template)
     _STAMP.pack_into(buf, lay.head, sec, nanosec)
     buf[lay.mode] = mode
     _SCALARS.pack_into(buf, lay.scalars, *scalars)
-    for off, a in zip(lay.arrays, arrays):
-        if a.size:
-            buf[off:off + 8 * a.size] = a.tobytes()
-    if flags.size:
-        buf[lay.flags:lay.flags + flags.size] = flags.tobytes()
+    if lay.index.size:
+        np.frombuffer(buf, _F8, lay.n_doubles, 4)[lay.index] = np.concatenate(arrays)
+    if key[2]:
+        if isinstance(lev_flags, np.ndarray) and lev_flags.dtype == np.bool_:
+            flags = lev_flags.tobytes()            # (numpy bools are the bytes 0 and 1)
+        else:
+            flags = np.asarray(lev_flags, dtype=_U8).tobytes()
+        buf[lay.flags:lay.flags + key[2]] = flags
     buf[lay.lev] = 1 if lev_warning else 0
     _STATUS_VALID.pack_into(buf, lay.status, status, 1 if valid else 0)
     return bytes(buf)

@@ -76,7 +76,7 @@ def loads_bytes(e: LoadEstimate, frame_id: str) -> bytes:
     assert e.info is not None, "an estimate of a LoadEstimator carries its ModelInfo"
     scalars = (e.CL, e.CM, e.CT, e.CS, e.CT_loss, e.CP, e.lift, e.moment, e.thrust, e.power,
                e.speed, e.k)
-    arrays = (e.cl, e.cm, e.lesp, e.ct, e.cs,
+    arrays = (e.cl, e.cm, e.lesp, () if e.ct is None else e.ct, () if e.cs is None else e.cs,
               () if e.lesp_amplitude is None else e.lesp_amplitude)
     return encode_loads(sec, nsec, frame_id, mode=MODE_CODES[e.info.mode], scalars=scalars,
                         arrays=arrays, lev_flags=e.lev_flags, lev_warning=e.lev_warning,
