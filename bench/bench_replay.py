@@ -121,60 +121,29 @@ def bench_replay(n: int) -> None:
 
 
 def profile_replay(records, tmp: Path) -> None:
-    """Where a replay's time goes, per sample and stage (the replay loop's own stages, timed
-    one by one with perf_counter_ns around each): decode, estimate (``LoadEstimator.push``),
-    serialize (WingLoads: replay writes no wrench), hand-off to the output process (bag + .rrd,
-    lossless) and its finalize; then the estimator's own functions by internal time
-    (cProfile, a second pass), per estimator mode."""
+    """Where a replay's time goes, per sample and stage: the replay loop's own clock
+    (``replay(stages=...)``, bag + .rrd): decode, estimate (``LoadEstimator.push``), serialize
+    (WingLoads: replay writes no wrench), results (the summary's arrays), hand-off to the
+    output process (lossless) and its finalize; then the estimator's own functions by
+    internal time (cProfile, a second pass), per estimator mode."""
     import cProfile
     import pstats
+    from ullt_ros.cli.replay import STAGES, replay
     from ullt_ros.formats.cdr import decode_kinematics
-    from ullt_ros.formats.messages import LOADS_TYPE, MODEL_TYPE, kinematics_sample, model_bytes
-    from ullt_ros.formats.outputs import BAG, RERUN, Outputs, RerunConfig
-    from ullt_ros.pipeline import LoadsPipeline
+    from ullt_ros.formats.messages import kinematics_sample
     from ullt_ros.estimation.estimator import LoadEstimator
     from ullt_ros.estimation.sample import RejectedSample
     from ullt_ros.ros import params as P
 
-    clock = time.perf_counter_ns
     print(f"(a'') where a replay's time goes (bag + rrd, {len(records)} samples), per sample "
           f"[us]; {TARGET_REPLAY:,.0f}/s leaves {1e6 / TARGET_REPLAY:.0f} us for all stages")
     for mode in ("state_space", "harmonic"):
         values = dict(P.defaults(), estimator_mode=mode)
-        est = LoadEstimator(P.estimator_config(values))
-        pipe = LoadsPipeline(est, values["frame_id"], wrench=None)       # as replay
-        out = Outputs(str(tmp / f"profile_bag_{mode}"),
-                      RerunConfig("save", str(tmp / f"profile_{mode}.rrd")), lossless=True)
-        lid = out.add_topic("/loads_node/loads", LOADS_TYPE)
-        mid = out.add_topic("/loads_node/model", MODEL_TYPE)
-        out.wait_ready()
-        out.write(mid, model_bytes(est.info, records[0].log_time_ns, values["frame_id"]),
-                  records[0].log_time_ns, BAG | RERUN)         # first, as replay does
-        ns = dict(decode=0, estimate=0, serialize=0, hand_off=0)
-        n = 0
-        for rec in records:
-            t0 = clock()
-            sample = kinematics_sample(decode_kinematics(rec.data))   # replay's decoder
-            t1 = clock()
-            try:
-                e = est.push(sample)
-            except RejectedSample:
-                continue
-            t2 = clock()
-            data = pipe.serialize(e, sample)
-            t3 = clock()
-            out.write(lid, data.loads, rec.log_time_ns, BAG | RERUN)
-            t4 = clock()
-            ns["decode"] += t1 - t0
-            ns["estimate"] += t2 - t1
-            ns["serialize"] += t3 - t2
-            ns["hand_off"] += t4 - t3
-            n += 1
-        t5 = clock()
-        out.close()
-        ns["finalize"] = clock() - t5
-        total = sum(ns.values())
-        print(f"    {mode:12s} " + "  ".join(f"{k} {v / 1e3 / n:6.1f}" for k, v in ns.items())
+        ns: dict = {}
+        replay(records, values, out_dir=tmp / f"profile_{mode}", rrd=True, bag=True, stages=ns)
+        n = ns["samples"]
+        total = sum(ns[k] for k in STAGES)
+        print(f"    {mode:12s} " + "  ".join(f"{k} {ns[k] / 1e3 / n:6.1f}" for k in STAGES)
               + f"  | total {total / 1e3 / n:6.1f} us = {n / (total * 1e-9):,.0f} samples/s")
         est = LoadEstimator(P.estimator_config(values))
         decoded = [kinematics_sample(decode_kinematics(r.data)) for r in records]

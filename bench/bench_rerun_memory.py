@@ -45,6 +45,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--minutes", type=float, default=10.0, help="measured minutes of 1 kHz")
     ap.add_argument("--warm-up", type=float, default=1.0, help="minutes before sampling")
+    ap.add_argument("--env", action="append", default=[], metavar="NAME=VALUE",
+                    help="run with this environment variable set as well (a variant to try, "
+                         "e.g. ARROW_DEFAULT_MEMORY_POOL=system); repeatable")
     args = ap.parse_args()
 
     from ullt_ros.formats import allocator
@@ -52,11 +55,13 @@ def main() -> None:
     from ullt_ros.formats.outputs import OUTPUT_PROCESS_ENV
     from ullt_ros.formats.rerun_view import RerunLog
 
-    missing = {k: v for k, v in OUTPUT_PROCESS_ENV.items() if os.environ.get(k) != v}
+    want = dict(OUTPUT_PROCESS_ENV, **dict(e.split("=", 1) for e in args.env))
+    missing = {k: v for k, v in want.items() if os.environ.get(k) != v}
     if missing:                                     # the output process's allocator settings,
         os.environ.update(missing)                  # read when Rerun's library loads
         os.execv(sys.executable, [sys.executable] + sys.argv)
     allocator.tune()
+    import pyarrow as pa                            # (rerun hands its columns over as Arrow)
     datas, est, t0 = synthetic_loads(60_000)
     run = 20                                        # messages per log_loads (20 ms at 1 kHz)
     with tempfile.TemporaryDirectory(prefix="bench_rerun_memory_") as tmp:
@@ -73,7 +78,7 @@ def main() -> None:
         log.rec.send_columns = counted              # type: ignore[method-assign]
         per_cycle = len(datas)
         total = int((args.warm_up + args.minutes) * 60_000)
-        t_s, mb, ch = [], [], []
+        t_s, mb, ch, arrow = [], [], [], []
         wall = time.perf_counter()
         for i in range(0, total, run):
             batch = []
@@ -90,6 +95,7 @@ def main() -> None:
                 t_s.append(i / 1000.0)
                 mb.append(rss_anon_mb())
                 ch.append(chunks[0])
+                arrow.append(pa.total_allocated_bytes() / 1e6)
         log.close()
         wall = time.perf_counter() - wall
         size = path.stat().st_size / 1e6
@@ -98,9 +104,13 @@ def main() -> None:
     per_min = (ch[-1] - ch[0]) / (tm[-1] - tm[0])
     print(f"rerun .rrd writer, 1 kHz WingLoads (32 stations), {args.minutes:g} min of sample "
           f"time after {args.warm_up:g} min (run in {wall:.0f} s; {size:.0f} MB .rrd)")
+    arrow_slope = float(np.polyfit(tm, arrow, 1)[0])
+    print(f"    environment {want}; pyarrow memory pool {pa.default_memory_pool().backend_name}")
     print(f"    RssAnon {mb[0]:.1f} -> {mb[-1]:.1f} MB: slope {slope:+.3f} MB/min; "
           f"{per_min:.0f} chunks/min ({ch[-1]} in all): {slope * 1e6 / per_min:,.0f} B per "
           f"chunk sent")
+    print(f"    live Arrow allocations {arrow[0]:.2f} -> {arrow[-1]:.2f} MB: slope "
+          f"{arrow_slope:+.3f} MB/min (pyarrow.total_allocated_bytes)")
 
 
 if __name__ == "__main__":

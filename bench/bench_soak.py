@@ -112,9 +112,7 @@ def main() -> None:
         stall_at = min(10.0, args.warm_up / 2)
         if args.stall > 0:                     # as test/ros/test_soak.py
             spin_for(stall_at)
-            node.send(signal.SIGSTOP)
-            time.sleep(args.stall)
-            node.send(signal.SIGCONT)
+            node.stall(args.stall)
         spin_for(max(0.0, args.warm_up - (stall_at + args.stall if args.stall > 0 else 0.0)))
         node_ps = psutil.Process(node.pid)
         out_ps = next(c for c in node_ps.children()

@@ -260,6 +260,24 @@ def test_joint_states_equal_kinematics(js_bag, mode):
                                    err_msg=key)
 
 
+def test_stage_clock_times_every_stage_and_changes_nothing(js_bag, tmp_path):
+    """``replay(stages=...)`` (the bench's profile) times the loop's own stages, with the bag
+    and .rrd written, and gives the same results as a replay without it."""
+    from ullt_ros.ros import params as P
+    from ullt_ros.cli.replay import STAGES, replay
+    from ullt_ros.formats.bag_reader import read_bag
+    values = dict(P.defaults(), default_speed=U, estimator_mode="state_space")
+    records = read_bag(js_bag).records
+    ns: dict = {}
+    a, _ = replay(records, values, kinematics_topic="/wk", out_dir=tmp_path / "o", stages=ns)
+    b, _ = replay(records, values, kinematics_topic="/wk")
+    assert ns["samples"] == a["t"].size == 5 * RATE and not a["bag_error"] + a["rrd_error"]
+    assert set(ns) == set(STAGES) | {"samples"} and all(ns[k] > 0 for k in STAGES), ns
+    assert sum(ns[k] for k in STAGES) <= 1.05e9 * (a["loop_seconds"] + a["outputs_seconds"])
+    for key in ("t", "CL", "CM", "CT", "lesp", "status"):
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
 def test_joint_states_topic_option(js_bag, capsys, tmp_path):
     code, out, err = _main([js_bag, "--joint-states-topic", "/js", "--default-speed", U,
                             "--json", "--no-rrd", "-o", tmp_path / "o"], capsys)

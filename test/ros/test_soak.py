@@ -111,9 +111,7 @@ def test_soak_1khz_record_and_rerun(tmp_path):
         spin_for(STALL_AT)
         # a stall of the node fills its input history and event queue to their depth once,
         # as a loaded machine's first stall would: their memory is then all there
-        node.send(signal.SIGSTOP)
-        time.sleep(STALL)
-        node.send(signal.SIGCONT)
+        node.stall(STALL)
         spin_for(WARM_UP - STALL_AT - STALL)
         assert stamps, "no loads reached the probe:\n" + node.log()[-3000:]
         node_ps = psutil.Process(node.pid)

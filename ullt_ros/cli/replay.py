@@ -33,7 +33,7 @@ from ullt_ros.formats.messages import (JOINT_STATE_TYPE, KINEMATICS_TYPE, LOADS_
 from ullt_ros.pipeline import LoadsPipeline
 from ullt_ros.cli.solve import _Parser, _positive
 
-__all__ = ["replay", "summarize", "main"]
+__all__ = ["replay", "summarize", "main", "STAGES"]
 
 
 def _decoders(joints):
@@ -62,11 +62,18 @@ def _params_from_file(path: str | None) -> dict:
     return values
 
 
+#: the stages of the replay loop that ``replay(stages=...)`` times, in order
+STAGES = ("decode", "estimate", "serialize", "results", "hand_off", "finalize")
+
+
 def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None,
-           joint_states_topic=None, out_dir=None, rrd=True, bag=True, progress=None):
+           joint_states_topic=None, out_dir=None, rrd=True, bag=True, progress=None,
+           stages: dict | None = None):
     """Run ``records`` (``BagRecord``s) through the node's pipeline; returns (result dict of
     arrays, estimator). ``loop_seconds``: the loop; ``outputs_seconds``: finishing the bag
-    and the .rrd after it."""
+    and the .rrd after it. ``stages``: a dict that receives the nanoseconds spent in each of
+    ``STAGES`` over the samples used (decode includes the time window and source checks;
+    results: storing the estimate in the result arrays), and ``samples``."""
 
     t_build = time.perf_counter()
     est = LoadEstimator(P.estimator_config(values))
@@ -111,9 +118,14 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
     t0 = None
     used = 0
     last_report = time.monotonic()
+    clock = time.perf_counter_ns if stages is not None else None
+    ns = dict.fromkeys(STAGES, 0)
+    c0 = c1 = c2 = c3 = c4 = 0
     t_loop = time.perf_counter()
     for i, rec in enumerate(kin):
         try:
+            if clock is not None:
+                c0 = clock()
             sample = decode[rec.type_name](rec.data)
             if t0 is None:
                 t0 = sample.stamp_ns
@@ -121,7 +133,14 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
             if (start is not None and rel < start) or (end is not None and rel > end):
                 continue
             source.check(sample, rec.log_time_ns * 1e-9)     # as the node: arrival times
-            out = pipe.process(sample)
+            if clock is not None:
+                c1 = clock()
+            estimate = est.push(sample)
+            if clock is not None:
+                c2 = clock()
+            out = pipe.serialize(estimate, sample)           # (= pipe.process(sample))
+            if clock is not None:
+                c3 = clock()
         except RejectedSample as exc:
             rejected[exc.reason] = rejected.get(exc.reason, 0) + 1
             continue
@@ -141,8 +160,16 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
         status[j] = int(e.status)
         speed[j] = e.speed
         q[j] = (sample.heave / est.cbar, sample.pitch, sample.flap)
+        if clock is not None:
+            c4 = clock()
         if outputs is not None:
             outputs.write(loads_id, out.loads, rec.log_time_ns, flags)
+        if clock is not None:
+            ns["decode"] += c1 - c0
+            ns["estimate"] += c2 - c1
+            ns["serialize"] += c3 - c2
+            ns["results"] += c4 - c3
+            ns["hand_off"] += clock() - c4
         if progress is not None and (i & 1023) == 0 and time.monotonic() - last_report > 0.2:
             last_report = time.monotonic()
             progress(i + 1, n)
@@ -152,6 +179,9 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
     t_close = time.perf_counter()
     closed = outputs.close() if outputs is not None else None
     outputs_seconds = time.perf_counter() - t_close
+    if stages is not None:
+        ns["finalize"] = round(outputs_seconds * 1e9)
+        stages.update(ns, samples=used)
     sl = slice(0, used)
     result = dict(t=t_arr[sl], CL=CL[sl], CM=CM[sl], CT=CT[sl], CP=CP[sl], lift=lift[sl],
                   moment=mom[sl], lesp=lesp[sl], lev=lev[sl], status=status[sl], q=q[sl],

@@ -128,6 +128,15 @@ class RosProcess:
         if self.alive():
             os.kill(self.pid, sig)
 
+    def stall(self, seconds: float) -> None:
+        """Stop the process for ``seconds`` (SIGSTOP, then SIGCONT), as a loaded machine's
+        stall would: its middleware input history fills to its depth meanwhile."""
+        self.send_signal(signal.SIGSTOP)
+        try:
+            time.sleep(seconds)
+        finally:
+            self.send_signal(signal.SIGCONT)
+
     def wait(self, timeout: float):
         """Exit code, or None if still running after ``timeout``."""
         try:
