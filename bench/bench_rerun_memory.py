@@ -45,7 +45,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--minutes", type=float, default=10.0, help="measured minutes of 1 kHz")
     ap.add_argument("--warm-up", type=float, default=1.0, help="minutes before sampling")
-    ap.add_argument("--env", action="append", default=[], metavar="NAME=VALUE",
+    def name_value(text: str) -> str:
+        if "=" not in text:
+            raise argparse.ArgumentTypeError(f"{text!r} is not NAME=VALUE")
+        return text
+
+    ap.add_argument("--env", action="append", default=[], metavar="NAME=VALUE", type=name_value,
                     help="run with this environment variable set as well (a variant to try, "
                          "e.g. ARROW_DEFAULT_MEMORY_POOL=system); repeatable")
     args = ap.parse_args()

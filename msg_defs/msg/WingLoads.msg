@@ -4,8 +4,8 @@
 # pivot, LESP_crit, planform) are on the latched ~/model topic (ullt_msgs/WingModel).
 # Per-section arrays (cl, cm, lesp, chordwise_force, suction, lev_flags) have one entry per
 # WingModel span station (NaN, and lev_flags false, when not valid); lesp_amplitude has that
-# length too, or is empty. An answer sent while no model is ready (STATUS_MODEL_REBUILDING)
-# carries no values: every array is empty.
+# length too, or is empty. An answer without values (STATUS_MODEL_REBUILDING: no model is
+# ready, or the estimator failed on the sample) carries empty arrays.
 
 # status bits (0 = valid)
 uint16 STATUS_WARMING_UP=1          # estimator window not yet full / start-up transient

@@ -72,8 +72,10 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
     """Run ``records`` (``BagRecord``s) through the node's pipeline; returns (result dict of
     arrays, estimator). ``loop_seconds``: the loop; ``outputs_seconds``: finishing the bag
     and the .rrd after it. ``stages``: a dict that receives the nanoseconds spent in each of
-    ``STAGES`` over the samples used (decode includes the time window and source checks;
-    results: storing the estimate in the result arrays), and ``samples``."""
+    ``STAGES`` over the samples used, and ``samples``: decode includes the time window and
+    source checks; results is storing the estimate in the result arrays; hand_off includes the
+    model message and, lossless, any wait for the output process (its start-up once its ring
+    is full, then its pace)."""
 
     t_build = time.perf_counter()
     est = LoadEstimator(P.estimator_config(values))
@@ -148,9 +150,6 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
             rejected["undecodable"] = rejected.get("undecodable", 0) + 1
             continue
         e = out.estimate
-        if outputs is not None and used == 0:
-            outputs.write(model_id, model_bytes(est.info, rec.log_time_ns, values["frame_id"]),
-                          rec.log_time_ns, flags)
         j = used
         used += 1
         t_arr[j], CL[j], CM[j], lift[j], mom[j] = e.t, e.CL, e.CM, e.lift, e.moment
@@ -163,6 +162,9 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
         if clock is not None:
             c4 = clock()
         if outputs is not None:
+            if j == 0:                            # the model first
+                outputs.write(model_id, model_bytes(est.info, rec.log_time_ns,
+                                                    values["frame_id"]), rec.log_time_ns, flags)
             outputs.write(loads_id, out.loads, rec.log_time_ns, flags)
         if clock is not None:
             ns["decode"] += c1 - c0
