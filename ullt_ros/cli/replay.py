@@ -62,6 +62,12 @@ def _params_from_file(path: str | None) -> dict:
     return values
 
 
+#: the result columns kept per sample (q0..q2: heave/cbar, pitch, flap) and the samples moved
+#: into their table at a time
+_COLUMNS = ("t", "CL", "CM", "CT", "CP", "lift", "moment", "speed", "status", "lev", "q0", "q1",
+            "q2")
+_BLOCK = 4096
+
 #: the stages of the replay loop that ``replay(stages=...)`` times, in order
 STAGES = ("decode", "estimate", "serialize", "results", "hand_off", "finalize")
 
@@ -108,13 +114,11 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
         model_id = outputs.add_topic("/loads_node/model", MODEL_TYPE)
     n = len(kin)
     n_st = est.n_st
-    t_arr = np.full(n, np.nan)
-    CL, CM, CT, CP, lift, mom = (np.full(n, np.nan) for _ in range(6))
+    # the scalars of each estimate, a tuple per sample (cheaper than numpy item assignment),
+    # moved into one table every _BLOCK samples
+    table = np.full((n, len(_COLUMNS)), np.nan)
+    rows: list[tuple] = []
     lesp = np.full((n, n_st), np.nan)
-    lev = np.zeros(n, bool)
-    status = np.zeros(n, np.int32)
-    q = np.full((n, 3), np.nan)
-    speed = np.full(n, np.nan)
     rejected: dict = {}
     source = SourceLock(values["input_sources"])
     t0 = None
@@ -152,13 +156,12 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
         e = out.estimate
         j = used
         used += 1
-        t_arr[j], CL[j], CM[j], lift[j], mom[j] = e.t, e.CL, e.CM, e.lift, e.moment
-        CT[j], CP[j] = e.CT, e.CP
+        rows.append((e.t, e.CL, e.CM, e.CT, e.CP, e.lift, e.moment, e.speed, e.status,
+                     e.lev_warning, sample.heave / est.cbar, sample.pitch, sample.flap))
         lesp[j] = e.lesp
-        lev[j] = e.lev_warning
-        status[j] = int(e.status)
-        speed[j] = e.speed
-        q[j] = (sample.heave / est.cbar, sample.pitch, sample.flap)
+        if len(rows) == _BLOCK:
+            table[used - _BLOCK:used] = rows
+            rows.clear()
         if clock is not None:
             c4 = clock()
         if outputs is not None:
@@ -184,10 +187,12 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
     if stages is not None:
         ns["finalize"] = round(outputs_seconds * 1e9)
         stages.update(ns, samples=used)
-    sl = slice(0, used)
-    result = dict(t=t_arr[sl], CL=CL[sl], CM=CM[sl], CT=CT[sl], CP=CP[sl], lift=lift[sl],
-                  moment=mom[sl], lesp=lesp[sl], lev=lev[sl], status=status[sl], q=q[sl],
-                  speed=speed[sl], rejected=rejected,
+    if rows:
+        table[used - len(rows):used] = rows
+    col = dict(zip(_COLUMNS, table[:used].T.copy()))
+    q = np.column_stack([col.pop("q0"), col.pop("q1"), col.pop("q2")])
+    col.update(lev=col["lev"].astype(bool), status=col["status"].astype(np.int32))
+    result = dict(col, lesp=lesp[:used], q=q, rejected=rejected,
                   input_messages=n, source="JointState" if use_js else "WingKinematics",
                   model_build_seconds=build_seconds, loop_seconds=loop_seconds,
                   outputs_seconds=outputs_seconds,
