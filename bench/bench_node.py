@@ -202,8 +202,7 @@ def in_process_profile(n: int = 3000) -> dict:
     from rclpy.serialization import serialize_message
     from ullt_msgs.msg import WingKinematics
     from ullt_ros.estimation.estimator import LoadEstimator
-    from ullt_ros.formats.cdr import decode_kinematics
-    from ullt_ros.formats.messages import kinematics_sample, loads_bytes
+    from ullt_ros.formats.messages import kinematics_sample_cdr, loads_bytes
     from ullt_ros.pipeline import wing_wrench
     from ullt_ros.ros import params as P
     from ullt_ros.cli.replay import _params_from_file
@@ -225,7 +224,7 @@ def in_process_profile(n: int = 3000) -> dict:
     t = {"decode": 0, "estimate": 0, "encode": 0}
     for d in datas:
         t0 = time.perf_counter_ns()
-        s = kinematics_sample(decode_kinematics(d))
+        s = kinematics_sample_cdr(d)
         t1 = time.perf_counter_ns()
         e = est.push(s)
         t2 = time.perf_counter_ns()

@@ -129,8 +129,7 @@ def profile_replay(records, tmp: Path) -> None:
     import cProfile
     import pstats
     from ullt_ros.cli.replay import STAGES, replay
-    from ullt_ros.formats.cdr import decode_kinematics
-    from ullt_ros.formats.messages import kinematics_sample
+    from ullt_ros.formats.messages import kinematics_sample_cdr
     from ullt_ros.estimation.estimator import LoadEstimator
     from ullt_ros.estimation.sample import RejectedSample
     from ullt_ros.ros import params as P
@@ -146,7 +145,7 @@ def profile_replay(records, tmp: Path) -> None:
         print(f"    {mode:12s} " + "  ".join(f"{k} {ns[k] / 1e3 / n:6.1f}" for k in STAGES)
               + f"  | total {total / 1e3 / n:6.1f} us = {n / (total * 1e-9):,.0f} samples/s")
         est = LoadEstimator(P.estimator_config(values))
-        decoded = [kinematics_sample(decode_kinematics(r.data)) for r in records]
+        decoded = [kinematics_sample_cdr(r.data) for r in records]
         prof = cProfile.Profile()
         prof.enable()
         for sample in decoded:

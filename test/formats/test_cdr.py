@@ -205,3 +205,34 @@ def test_loads_arrays_have_one_entry_per_station_valid_or_not(mode):
         if not m.valid:
             assert all(math.isnan(x) for x in m.chordwise_force) and not any(m.lev_flags)
     assert seen == {False, True}
+
+
+def _sample_bits(s):
+    return (s.stamp_ns, s.frame_id) + tuple(bits(x) for x in (s.heave, s.pitch, s.flap, s.speed,
+                                                              *s.rates, *s.accels, s.pivot))
+
+
+def test_kinematics_sample_cdr_equals_the_message_path():
+    """The node's and replay's decoder (bytes -> Sample, no message objects) gives the Sample of
+    ``kinematics_sample`` of the decoded message, bit for bit, and refuses what it refuses."""
+    from ullt_ros.estimation.sample import RejectedSample
+    from ullt_ros.formats.messages import kinematics_sample, kinematics_sample_cdr
+    rng = np.random.default_rng(3)
+    for i in range(300):
+        m = WingKinematics()
+        m.header.stamp.sec, m.header.stamp.nanosec = _rand_stamp(rng)
+        m.header.frame_id = _rand_text(rng)
+        for name in KIN:
+            setattr(m, name, _rand_float(rng))
+        data = bytes(serialize_message(m))
+        try:
+            want = _sample_bits(kinematics_sample(decode_kinematics(data)))
+        except RejectedSample as exc:              # nanosec >= 1e9: bad_stamp, both ways
+            with pytest.raises(RejectedSample) as got:
+                kinematics_sample_cdr(data)
+            assert got.value.reason == exc.reason
+            continue
+        assert _sample_bits(kinematics_sample_cdr(data)) == want
+    for cut in range(len(data)):
+        with pytest.raises((ValueError, struct.error)):
+            kinematics_sample_cdr(data[:cut])

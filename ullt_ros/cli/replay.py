@@ -27,9 +27,8 @@ from ullt_ros.estimation.estimator import MODES, LoadEstimator, RejectedSample
 from ullt_ros.estimation.source import SourceLock
 from ullt_ros.formats.bag_reader import BagReadError, read_bag, reindex
 from ullt_ros.formats.figures import write_figures
-from ullt_ros.formats.cdr import decode_kinematics
 from ullt_ros.formats.messages import (JOINT_STATE_TYPE, KINEMATICS_TYPE, LOADS_TYPE, MODEL_TYPE,
-                                       joint_state_sample, kinematics_sample, model_bytes)
+                                       joint_state_sample, kinematics_sample_cdr, model_bytes)
 from ullt_ros.pipeline import LoadsPipeline
 from ullt_ros.cli.solve import _Parser, _positive
 
@@ -42,7 +41,7 @@ def _decoders(joints):
         from rclpy.serialization import deserialize_message      # JointState only
         from sensor_msgs.msg import JointState
         return joint_state_sample(deserialize_message(data, JointState), joints)
-    return {KINEMATICS_TYPE: lambda data: kinematics_sample(decode_kinematics(data)),
+    return {KINEMATICS_TYPE: kinematics_sample_cdr,
             JOINT_STATE_TYPE: joint_state}
 
 

@@ -13,9 +13,8 @@ import struct
 
 import numpy as np
 
-__all__ = ["Kinematics", "decode_kinematics", "encode_loads", "encode_wrench", "encode_model",
-           "LOADS_SCALARS",
-           "LOADS_ARRAYS"]
+__all__ = ["Kinematics", "decode_kinematics", "decode_kinematics_fields", "encode_loads",
+           "encode_wrench", "encode_model", "LOADS_SCALARS", "LOADS_ARRAYS"]
 
 _ENCAPSULATION = b"\x00\x01\x00\x00"         # CDR little endian, no options
 _F8, _U8 = np.dtype("<f8"), np.dtype(np.uint8)
@@ -50,15 +49,23 @@ class Kinematics:
          self.pitch_pivot) = values
 
 
-def decode_kinematics(data: bytes) -> Kinematics:
-    """A serialized ullt_msgs/WingKinematics to a ``Kinematics``."""
+def decode_kinematics_fields(data: bytes) -> tuple[int, int, str, tuple]:
+    """(header.stamp.sec, header.stamp.nanosec, header.frame_id, the 11 float64 fields in
+    message order) of a serialized ullt_msgs/WingKinematics; ValueError or struct.error for
+    bytes that are not one."""
     if len(data) < 16 or data[:2] != b"\x00\x01":
         raise ValueError("not a little-endian CDR message")
     sec, nanosec, n = _HEAD.unpack_from(data, 4)
     end = 16 + n                              # offset 12 (+4 encapsulation) + string bytes
     frame = data[16:end - 1].decode() if n else ""
     pos = 4 + ((end - 4 + 7) & ~7)            # float64 aligned to 8 in the CDR body
-    return Kinematics(_Header(_Stamp(sec, nanosec), frame), _KIN_VALUES.unpack_from(data, pos))
+    return sec, nanosec, frame, _KIN_VALUES.unpack_from(data, pos)
+
+
+def decode_kinematics(data: bytes) -> Kinematics:
+    """A serialized ullt_msgs/WingKinematics to a ``Kinematics``."""
+    sec, nanosec, frame, values = decode_kinematics_fields(data)
+    return Kinematics(_Header(_Stamp(sec, nanosec), frame), values)
 
 
 class _Buf:

@@ -13,11 +13,13 @@ import numpy as np
 
 from ullt_ros.estimation.estimator import LoadEstimate, ModelInfo
 from ullt_ros.estimation.sample import NS_PER_S, RejectedSample, Sample, stamp_ns
-from ullt_ros.formats.cdr import LOADS_ARRAYS, LOADS_SCALARS, encode_loads, encode_model
+from ullt_ros.formats.cdr import (LOADS_ARRAYS, LOADS_SCALARS, decode_kinematics_fields,
+                                  encode_loads, encode_model)
 
-__all__ = ["kinematics_sample", "joint_state_sample", "loads_bytes", "invalid_loads_bytes",
-           "model_bytes", "MODE_CODES", "KINEMATICS_TYPE", "JOINT_STATE_TYPE", "LOADS_TYPE",
-           "MODEL_TYPE", "WRENCH_TYPE", "BOOL_TYPE", "DIAGNOSTICS_TYPE"]
+__all__ = ["kinematics_sample", "kinematics_sample_cdr", "joint_state_sample", "loads_bytes",
+           "invalid_loads_bytes", "model_bytes", "MODE_CODES", "KINEMATICS_TYPE",
+           "JOINT_STATE_TYPE", "LOADS_TYPE", "MODEL_TYPE", "WRENCH_TYPE", "BOOL_TYPE",
+           "DIAGNOSTICS_TYPE"]
 
 KINEMATICS_TYPE = "ullt_msgs/msg/WingKinematics"
 JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
@@ -38,6 +40,15 @@ def kinematics_sample(msg) -> Sample:
                   msg.freestream_speed, (msg.heave_rate, msg.pitch_rate, msg.flap_rate),
                   (msg.heave_accel, msg.pitch_accel, msg.flap_accel), msg.pitch_pivot,
                   msg.header.frame_id)
+
+
+def kinematics_sample_cdr(data: bytes) -> Sample:
+    """``kinematics_sample(decode_kinematics(data))`` of serialized WingKinematics bytes,
+    without the message objects (the node's and replay's decoder)."""
+    sec, nsec, frame, (speed, heave, pitch, flap, hr, pr, fr, ha, pa, fa,
+                       pivot) = decode_kinematics_fields(data)
+    return Sample(stamp_ns(sec, nsec), heave, pitch, flap, speed, (hr, pr, fr), (ha, pa, fa),
+                  pivot, frame)
 
 
 def joint_state_sample(msg, joints: tuple[str, str, str]) -> Sample:

@@ -39,12 +39,11 @@ from ullt_ros.estimation.outputs import Status
 from ullt_ros.estimation.sample import RejectedSample, Sample
 from ullt_ros.estimation.shedding import LoadShedder
 from ullt_ros.estimation.source import SourceLock
-from ullt_ros.formats.cdr import decode_kinematics
 from ullt_ros.formats.outputs import BAG, RERUN, Outputs, RerunConfig, StageTimes
 from ullt_ros.formats.messages import (BOOL_TYPE, DIAGNOSTICS_TYPE, JOINT_STATE_TYPE,
                                        KINEMATICS_TYPE, LOADS_TYPE, MODEL_TYPE, WRENCH_TYPE,
                                        invalid_loads_bytes, joint_state_sample,
-                                       kinematics_sample, model_bytes)
+                                       kinematics_sample_cdr, model_bytes)
 from ullt_ros.pipeline import LoadsPipeline
 from ullt_ros.ros import diagnostics as D
 from ullt_ros.ros import params as P
@@ -66,10 +65,6 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 _STAMP = struct.Struct("<iI")
 #: s between checks of whether ~/loads and ~/wrench have a matched subscription
 SUBSCRIBER_CHECK = 0.05
-
-
-def _decode_kinematics(data: bytes) -> Sample:
-    return kinematics_sample(decode_kinematics(data))
 
 
 class LoadsNode(Node):
@@ -379,7 +374,7 @@ class LoadsNode(Node):
         self._warn(reason, message)
 
     def _on_kinematics(self, data: bytes) -> None:
-        self._admit(data, "kinematics", _decode_kinematics)
+        self._admit(data, "kinematics", kinematics_sample_cdr)
 
     def _on_joint_state(self, data: bytes) -> None:
         v = self._values
