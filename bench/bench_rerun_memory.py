@@ -16,7 +16,10 @@ printed: its least-squares slope per minute of 1 kHz sample time, the chunks sen
 keeps a footer index entry per chunk until the file is closed, which is why the chunks are few
 (``SAVE_PERIOD``, ``SAVE_SERIES_PERIOD``, ``batch_rows``, traded against ``rerun rrd verify``
 time), but it is not the whole growth: with half the chunks (periods 8 s and 20 s) the slope
-stayed at +0.12 MB/min (17 Dec 2026), and tracemalloc sees no Python object grow.
+stayed at +0.12 MB/min (17 Dec 2026), and tracemalloc sees no Python object grow. Nor is it
+pyarrow's: its pool holds 0 MB between chunks, and ``--env ARROW_DEFAULT_MEMORY_POOL=system``
+gave +0.10 against +0.14 MB/min for the default in the same session (20 min each, within the
+runs' spread), so the growth is in Rerun's Rust writer.
 """
 from __future__ import annotations
 
