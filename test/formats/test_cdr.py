@@ -218,7 +218,7 @@ def test_kinematics_sample_cdr_equals_the_message_path():
     from ullt_ros.estimation.sample import RejectedSample
     from ullt_ros.formats.messages import kinematics_sample, kinematics_sample_cdr
     rng = np.random.default_rng(3)
-    for i in range(300):
+    for _ in range(300):
         m = WingKinematics()
         m.header.stamp.sec, m.header.stamp.nanosec = _rand_stamp(rng)
         m.header.frame_id = _rand_text(rng)
