@@ -120,10 +120,11 @@ def main() -> None:
         t, rss = [], []                          # (node, output) x (RSS, anon + shmem)
         rng = np.random.default_rng()
         stamps.clear()
+        skipped0 = int(diag.get("skipped_overload", 0))     # (a total, once non-zero)
         maps0 = mappings_kb(node_ps.pid)
         t0 = time.monotonic()
         print(f"{'t [s]':>7} {'node MB':>8} {'output MB':>10} {'probe rx':>9} "
-              f"{'rec dropped':>11} {'rerun dropped':>13}")
+              f"{'rec dropped':>11} {'rerun dropped':>13} {'skipped':>8}")
         next_print = 0.0
         while time.monotonic() - t0 < args.minutes * 60:
             t.append(time.monotonic() - t0)
@@ -132,7 +133,8 @@ def main() -> None:
                 next_print += 60.0
                 print(f"{t[-1]:7.0f} {rss[-1][0]:8.2f} {rss[-1][2]:10.2f} {len(stamps):9d} "
                       f"{diag.get('recording_dropped', '?'):>11} "
-                      f"{diag.get('rerun_dropped_frames', '?'):>13}", flush=True)
+                      f"{diag.get('rerun_dropped_frames', '?'):>13} "
+                      f"{int(diag.get('skipped_overload', 0)) - skipped0:8d}", flush=True)
             spin_for(args.every * rng.uniform(0.6, 1.4))
         maps1 = mappings_kb(node_ps.pid)
         got = np.array([a * 1_000_000_000 + b for a, b in stamps], dtype=np.int64)
@@ -160,8 +162,11 @@ def main() -> None:
               f"{r[0, j]:.1f} -> {r[-1, j]:.1f} MB), output process {slopes[j + 2]:+.3f} MB/min "
               f"(floor {floors[j + 2]:+.3f}; {r[0, j + 2]:.1f} -> {r[-1, j + 2]:.1f} MB), "
               f"{len(t)} samples over {t[-1] / 60:.1f} min (target < 0.2 MB/min)")
+    skipped = int(d.get("skipped_overload", 0)) - skipped0
     print(f"probe: {np.unique(got).size} loads of {span} stamps in the window, lost "
-          f"{span - np.unique(got).size}; node recording_dropped "
+          f"{span - np.unique(got).size}, of which the node skipped about {skipped} over "
+          f"capacity (recorded, not answered; its /diagnostics total, read 1.5 s after the "
+          f"window) and the link lost the rest; node recording_dropped "
           f"{d.get('recording_dropped')}, rerun_dropped_frames {d.get('rerun_dropped_frames')}, "
           f"latency p50/p99 {d.get('latency_p50_ms')}/{d.get('latency_p99_ms')} ms")
     if args.mappings:
