@@ -83,6 +83,7 @@ def test_second_publisher_is_not_merged_in(ros):
         assert node.until(lambda: all(p.get_subscription_count() for ps in pubs.values()
                                       for p in ps), 30)
         lead = 20                               # A alone first: it is the first source
+        start = time.monotonic()
         for i, (sa, sb) in enumerate(zip(a_stamps, b_stamps)):
             t = i * DT
             a = _kin(sa, t, "wing", H0, 0.0)
@@ -94,8 +95,10 @@ def test_second_publisher_is_not_merged_in(ros):
             if i == lead - 1:                   # ... answered before the second one starts
                 assert node.until(lambda: all(any(x in answers[k] for x in a_stamps[:lead])
                                               for k in names), 30), procs["two"].log()[-2000:]
-            if i % 50 == 0:
-                node.until(lambda: False, 0.002)
+                start = time.monotonic() - (i + 1) * DT         # (no burst to catch up)
+            # two 200 Hz simulators: paced in real time, as they would be
+            due = start + (i + 1) * DT
+            node.until(lambda due=due: time.monotonic() >= due, 1.0)
         assert node.until(lambda: a_stamps[-1] in answers["two"]
                           and a_stamps[-1] in answers["ref"], 60), \
             {k: len(v) for k, v in answers.items()}

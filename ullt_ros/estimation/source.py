@@ -26,7 +26,11 @@ from ullt_ros.estimation.sample import RejectedSample, Sample
 __all__ = ["SourceLock", "POLICIES", "RELEASE_AFTER"]
 
 POLICIES = ("first", "all")
-RELEASE_AFTER = 2.0            # s of silence of the locked source before another is taken
+#: s of silence of the locked source before another is taken: longer than Fast DDS's reliable
+#: heartbeat period (3 s), after which a writer resends what a reader lost, so a source whose
+#: samples wait for that resend (a burst that overflowed a transport queue) is not released
+#: while a second source keeps arriving (seen in CI with 2 s)
+RELEASE_AFTER = 5.0
 
 
 class SourceLock:
