@@ -54,9 +54,7 @@ def main() -> None:
     from rclpy.context import Context
     from rclpy.experimental import EventsExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from rclpy.serialization import deserialize_message
     from rclpy.signals import SignalHandlerOptions
-    from diagnostic_msgs.msg import DiagnosticArray
     from ullt_msgs.msg import WingLoads
     import ullt_ros.ros.testing as T
 
@@ -78,14 +76,7 @@ def main() -> None:
     sub = probe.create_subscription(WingLoads, "/loads_node/loads",
                                     lambda d: stamps.append(head.unpack_from(d, 4)), qos,
                                     raw=True)
-    diag: dict = {}
-
-    def on_diag(data):
-        d = T.diag_values(deserialize_message(data, DiagnosticArray), "loads_node")
-        if d is not None:
-            diag.clear()
-            diag.update(d)
-    probe.create_subscription(DiagnosticArray, "/diagnostics", on_diag, qos, raw=True)
+    diag = T.latest_diagnostics(probe, qos=qos)
 
     def spin_for(seconds):
         end = time.monotonic() + seconds

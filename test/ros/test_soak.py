@@ -41,9 +41,9 @@ import time
 import numpy as np
 import pytest
 
-from ullt_ros.ros.testing import DEPTH, Proc, diag_values, floor_slope_mb_per_min, \
-    memory_mb, node_argv, random_domain, reliable, rerun_cli, ros_env, sim_argv, \
-    slope_mb_per_min
+from ullt_ros.ros.testing import DEPTH, Proc, floor_slope_mb_per_min, \
+    latest_diagnostics, memory_mb, node_argv, random_domain, reliable, rerun_cli, ros_env, \
+    sim_argv, slope_mb_per_min
 
 RATE = 1000.0
 WARM_UP = 60.0              # s before the first RSS sample
@@ -61,9 +61,7 @@ def test_soak_1khz_record_and_rerun(tmp_path):
     import rclpy
     from rclpy.context import Context
     from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from rclpy.serialization import deserialize_message
     from rclpy.signals import SignalHandlerOptions
-    from diagnostic_msgs.msg import DiagnosticArray
     from ullt_msgs.msg import WingLoads
 
     domain = random_domain()
@@ -83,14 +81,7 @@ def test_soak_1khz_record_and_rerun(tmp_path):
         sub = probe.create_subscription(WingLoads, "/loads_node/loads",
                                         lambda d: stamps.append(head.unpack_from(d, 4)), qos,
                                         raw=True)
-        diag: dict = {}
-
-        def on_diag(data):
-            d = diag_values(deserialize_message(data, DiagnosticArray), "loads_node")
-            if d is not None:
-                diag.clear()
-                diag.update(d)
-        probe.create_subscription(DiagnosticArray, "/diagnostics", on_diag, qos, raw=True)
+        diag = latest_diagnostics(probe, qos=qos)
 
         def spin_for(seconds):
             end = time.monotonic() + seconds

@@ -263,6 +263,21 @@ def collect_diagnostics(probe, node_name: str = "loads_node", timed: bool = Fals
     return out
 
 
+def latest_diagnostics(probe, node_name: str = "loads_node", qos=50) -> dict:
+    """Subscribe ``probe`` to /diagnostics; returns a dict that holds ``node_name``'s latest
+    key/values (replaced at each message)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    latest: dict = {}
+
+    def on_diag(msg):
+        d = diag_values(msg, node_name)
+        if d is not None:
+            latest.clear()
+            latest.update(d)
+    probe.create_subscription(DiagnosticArray, "/diagnostics", on_diag, qos)
+    return latest
+
+
 def bag_message_count(bag, topic: str) -> int:
     """Messages on ``topic`` in a finalized bag folder's MCAP (its summary statistics)."""
     from mcap.reader import make_reader
