@@ -20,15 +20,41 @@ def test_first_frame_is_the_source_and_another_is_rejected():
     assert lock.frame_id == "wing" and lock.rejected == 49 and lock.other == "sim_b"
 
 
-def test_lock_released_after_the_source_falls_silent():
+def test_lock_passes_to_a_frame_rejected_for_the_release_time():
+    """A silent source keeps the lock until another frame has been rejected for
+    RELEASE_AFTER: the clock starts at that frame's first rejection."""
     lock = SourceLock()
     lock.check(_s("wing", 0), 0.0)
     with pytest.raises(RejectedSample):
         lock.check(_s("sim_b", 1), 0.5 * RELEASE_AFTER)
-    lock.check(_s("sim_b", 2), 1.01 * RELEASE_AFTER)      # "wing" silent for longer: taken
-    assert lock.frame_id == "sim_b"
+    with pytest.raises(RejectedSample):          # "wing" silent for longer, but "sim_b" has
+        lock.check(_s("sim_b", 2), 1.01 * RELEASE_AFTER)     # been rejected for only half
+    lock.check(_s("sim_b", 3), 1.51 * RELEASE_AFTER)         # ... now for the whole time
+    assert lock.frame_id == "sim_b" and lock.rejected == 2
     with pytest.raises(RejectedSample):
-        lock.check(_s("wing", 3), 1.02 * RELEASE_AFTER)
+        lock.check(_s("wing", 4), 1.52 * RELEASE_AFTER)
+
+
+def test_a_stalled_node_keeps_its_source():
+    """The node stopped for longer than RELEASE_AFTER (SIGSTOP, a VM stall) while both
+    sources published: when it resumes, the other source's backlog may come first, but the
+    locked source's follows within milliseconds, so the lock stays (the arrival-time
+    silence of the locked source alone would have handed it to whichever came first)."""
+    lock = SourceLock()
+    for i in range(100):
+        lock.check(_s("wing", i), i * 1e-3)
+    resume = 0.099 + 3 * RELEASE_AFTER
+    for i in range(100, 200):                    # the backlog: sim_b's first, then interleaved
+        with pytest.raises(RejectedSample):
+            lock.check(_s("sim_b", i), resume + (i - 100) * 2e-6)
+    for i in range(200, 400):
+        t = resume + 2e-4 + (i - 200) * 1e-5
+        if i % 2:
+            with pytest.raises(RejectedSample):
+                lock.check(_s("sim_b", i), t)
+        else:
+            lock.check(_s("wing", i), t)
+    assert lock.frame_id == "wing" and lock.rejected == 200
 
 
 def test_rejections_do_not_keep_the_lock_alive():

@@ -6,10 +6,13 @@ topic, its stamps 1 ms after A's.
 Asserted: the node answers only A's stamps, its loads equal those of a node fed A alone,
 B's samples are counted as ``other_source`` and /diagnostics names the two publishers and the
 source in use. With ``input_sources:=all`` the same stream is merged (B's stamps answered).
+A node stopped (SIGSTOP) for longer than the source lock's release time while both publish
+keeps A as its source when it resumes.
 """
 from __future__ import annotations
 
 import math
+import signal
 import time
 
 import pytest
@@ -18,6 +21,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from ullt_msgs.msg import WingKinematics, WingLoads
 
+from ullt_ros.estimation.source import RELEASE_AFTER
 from ullt_ros.ros.testing import diag_values, ns_to_stamp, probe_node, stamp_ns, \
     start_loads_node
 
@@ -132,3 +136,61 @@ def test_second_publisher_is_not_merged_in(ros):
     assert sum(s in merged for s in b_stamps) >= 0.25 * (n - lead)
     assert diag["all"][-1]["source_frame_id"] == "(all merged)"
     assert any("their samples are merged" in d["_message"] for d in diag["all"])
+
+
+@pytest.mark.timeout(120)
+def test_a_stalled_node_keeps_its_source(ros):
+    """Both simulators publish while the node is stopped for RELEASE_AFTER + 1 s: on resume
+    the two backlogs arrive in any order, and the node stays on A (the lock passes only to a
+    frame rejected for the release time with no sample of A in between)."""
+    node, env, logs = ros
+    name = "src_stall"
+    proc = start_loads_node(name, env, logs, "-p", f"default_speed:={U}",
+                            "-p", "diagnostics_period:=0.5", "-p", "estimator_mode:=state_space",
+                            depth=10000)
+    answers: dict = {}
+    diag: list = []
+    try:
+        node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diag.append(d) if (
+            d := diag_values(m, name)) is not None else None, RELIABLE)
+        assert proc.wait_log("ready:", 60), proc.log()[-3000:]
+        node.create_subscription(WingLoads, f"/{name}/loads", lambda m: answers.setdefault(
+            stamp_ns(m.header.stamp), m), RELIABLE)
+        topic = f"/{name}/kinematics"
+        pa = node.create_publisher(WingKinematics, topic, RELIABLE)
+        pb = node.create_publisher(WingKinematics, topic, RELIABLE)
+        assert node.until(lambda: pa.get_subscription_count() and pb.get_subscription_count(),
+                          30)
+        t0 = time.time_ns()
+        lead, both, stall = 20, round(1.0 / DT), round((RELEASE_AFTER + 1.0) / DT)
+        n = lead + 2 * both + stall
+        a_stamps = [t0 + round(i * DT * 1e9) for i in range(n)]
+        b_stamps = [s + 1_000_000 for s in a_stamps]
+        start = time.monotonic()
+        for i in range(n):
+            t = i * DT
+            pa.publish(_kin(a_stamps[i], t, "wing", H0, 0.0))
+            if i >= lead:
+                pb.publish(_kin(b_stamps[i], t + 1e-3, "sim_b", 2 * H0, 1.0))
+            if i == lead - 1:
+                assert node.until(lambda: a_stamps[0] in answers, 30), proc.log()[-2000:]
+                start = time.monotonic() - (i + 1) * DT
+            if i == lead + both:
+                proc.send_signal(signal.SIGSTOP)
+            if i == lead + both + stall:
+                proc.send_signal(signal.SIGCONT)
+            due = start + (i + 1) * DT
+            node.until(lambda due=due: time.monotonic() >= due, 1.0)
+        assert node.until(lambda: a_stamps[-1] in answers, 60), proc.log()[-3000:]
+        node.until(lambda: len(diag) > 2 and diag[-1]["source_frame_id"], 5)
+    finally:
+        proc.send_signal(signal.SIGCONT)
+        proc.stop()
+    last = diag[-1]
+    assert not any(s in answers for s in b_stamps), "the other source's samples were used"
+    assert last["source_frame_id"] == "wing", last
+    assert int(last["rejected_other_source"]) >= 0.5 * (n - lead), last   # B was there
+    # A's samples are answered but those the node skipped to catch up after the stall
+    # (recorded and counted, not answered: the load shedding's design)
+    missing = [i for i, s in enumerate(a_stamps) if s not in answers]
+    assert len(missing) <= int(last.get("skipped_overload", 0)) + 0.02 * n, (missing, last)

@@ -6,9 +6,12 @@ A ROS subscriber cannot tell the writer of a message under rclpy's EventsExecuto
 info), so a source is told by what the samples carry:
 
 * ``frame_id`` (the header's): the first sample's frame is the source; samples of another
-  frame are rejected (``other_source``) while it keeps publishing. When it has been silent
-  for ``release_after`` seconds (arrival time) the lock is released, and the next sample's
-  frame becomes the source (a restarted simulator with another frame is taken up).
+  frame are rejected (``other_source``). When another frame has been rejected for
+  ``release_after`` seconds (arrival time) with no sample of the locked source in between, the
+  lock passes to it (a restarted simulator with another frame is taken up). The clock starts
+  at the first rejection, not at the locked source's last sample: a node that was stopped
+  (a stall of its process or of the machine) and finds both sources' samples waiting keeps
+  its source, since the locked source's backlog arrives within the release time.
 * two sources with the same frame: their stamps interleave (out of order, repeated or
   jumping). The estimator rejects the samples behind its track (``out_of_order``,
   ``repeated_stamp``) and holds, then forgets, those ahead (a stamp jump it does not follow),
@@ -19,17 +22,16 @@ info), so a source is told by what the samples carry:
 """
 from __future__ import annotations
 
-import math
-
 from ullt_ros.estimation.sample import RejectedSample, Sample
 
 __all__ = ["SourceLock", "POLICIES", "RELEASE_AFTER"]
 
 POLICIES = ("first", "all")
-#: s of silence of the locked source before another is taken: longer than Fast DDS's reliable
-#: heartbeat period (3 s), after which a writer resends what a reader lost, so a source whose
-#: samples wait for that resend (a burst that overflowed a transport queue) is not released
-#: while a second source keeps arriving (seen in CI with 2 s)
+#: s for which another frame must be rejected, with no sample of the locked source, before it
+#: is taken: longer than Fast DDS's reliable heartbeat period (3 s), after which a writer
+#: resends what a reader lost, so a source whose samples wait for that resend (a burst that
+#: overflowed a transport queue) is not released while a second source keeps arriving (seen
+#: in CI with 2 s)
 RELEASE_AFTER = 5.0
 
 
@@ -44,7 +46,7 @@ class SourceLock:
         self.frame_id: str | None = None     # the locked source's frame (None: not locked)
         self.other: str | None = None        # the last other frame seen
         self.rejected = 0                    # samples rejected as another source's
-        self._last_seen = -math.inf
+        self._other_since: float | None = None   # first rejection since the locked sample
 
     def check(self, sample: Sample, now: float) -> None:
         """Raise ``RejectedSample('other_source')`` if ``sample`` (arrived at ``now`` [s],
@@ -52,12 +54,18 @@ class SourceLock:
         if self.policy == "all":
             return
         frame = sample.frame_id
-        if self.frame_id is None or now - self._last_seen > self.release_after:
+        if self.frame_id is None or frame == self.frame_id:
             self.frame_id = frame
-        elif frame != self.frame_id:
-            self.other = frame
-            self.rejected += 1
-            raise RejectedSample(
-                "other_source", f"frame_id '{frame}' is not the source in use "
-                f"('{self.frame_id}'): a second publisher? (input_sources:=all merges them)")
-        self._last_seen = now
+            self._other_since = None
+            return
+        if self._other_since is None:
+            self._other_since = now
+        elif now - self._other_since >= self.release_after:   # rejected that long: taken
+            self.frame_id = frame
+            self._other_since = None
+            return
+        self.other = frame
+        self.rejected += 1
+        raise RejectedSample(
+            "other_source", f"frame_id '{frame}' is not the source in use "
+            f"('{self.frame_id}'): a second publisher? (input_sources:=all merges them)")

@@ -94,9 +94,9 @@ PARAMS = (
     Param("joint_states_topic", "", "sensor_msgs/JointState input topic ('' = off)",
           read_only=True),
     Param("input_sources", "first", "first: only the first source's samples are used "
-          "(told by header frame_id; another frame is rejected as other_source until the "
-          f"first has been silent for {RELEASE_AFTER:g} s) | all: samples of every frame are "
-          "used",
+          "(told by header frame_id; another frame is rejected as other_source until it "
+          f"has been rejected for {RELEASE_AFTER:g} s with no sample of the first in between) | "
+          "all: samples of every frame are used",
           choices=SOURCE_POLICIES),
     Param("heave_joint", "heave", "JointState name of the heave joint [m]"),
     Param("pitch_joint", "pitch", "JointState name of the pitch joint [rad]"),
