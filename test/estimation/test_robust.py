@@ -383,6 +383,82 @@ def test_gap_limit():
     assert fixed._gap_ns(U) == 10_000_000
 
 
+
+@pytest.mark.parametrize("mode", MODES)
+def test_rate_drop_beyond_the_gap_limit_resynchronises(mode):
+    """96 samples a cycle, then 12 (given rates and accelerations): each interval is beyond
+    the learned gap limit. The first is held; the next, a held jump later, confirms a new
+    timeline at the lower rate: RESYNC, then valid again (before: held and never confirmed,
+    RESYNC for good)."""
+    fast = [i * PERIOD / 96 for i in range(8 * 96)]
+    slow = [fast[-1] + (i + 1) * PERIOD / 12 for i in range(12 * 12)]
+    est = make(mode)
+    out = feed(est, [sample(t, "both") for t in fast])
+    assert out[-1].valid
+    before = est._gap_ns(U)
+    assert PERIOD / 12 * 1e9 > before                  # every slow interval is a "jump"
+    out = feed(est, [sample(t, "both") for t in slow])
+    assert out[0].status & Status.RESYNC and out[1].status & Status.RESYNC
+    n, _ = recovery(out, 1, slow)
+    assert n <= documented_bound(mode)[0] + 12, n
+    assert all(e.valid for e in out[-3 * 12:])
+
+
+def test_a_refused_sample_leaves_a_held_jump_held():
+    """A held forward jump, then a sample on the old timeline refused as an outlier, then the
+    jumped timeline: as without the refused sample (a RejectedSample changes nothing)."""
+    times = clean_times(9 * SPC)
+    jump = 1000.0
+    head = [sample(t) for t in times[:I_FAULT]]
+    jumped = [sample(t + jump) for t in times[I_FAULT:]]
+    ref = make("state_space")
+    feed(ref, head)
+    want = feed(ref, jumped)
+    est = make("state_space")
+    feed(est, head)
+    got = feed(est, jumped[:1])
+    with pytest.raises(RejectedSample) as exc:
+        est.push(sample(times[I_FAULT], heave=0.5))       # old timeline, far off: refused
+    assert exc.value.reason == "outlier"
+    got += feed(est, jumped[1:])
+    for a, b in zip(got, want):
+        same(a, b)
+
+
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("speed", [1e-300, 5e-324, 1e-12])
+def test_tiny_speeds_are_speed_too_low_and_never_raise(mode, speed):
+    """Finite positive speeds far below min_speed: SPEED_TOO_LOW (before: 1e-300 m/s raised
+    OverflowError in the gap limit)."""
+    est = make(mode)
+    out = feed(est, [sample(t, speed=speed) for t in clean_times(40)])
+    assert all(not isinstance(e, RejectedSample) and e.status & Status.SPEED_TOO_LOW
+               for e in out)
+    assert est._gap_ns(speed) > 0
+
+
+@pytest.mark.parametrize("spc", [5, 6, 7, 10, 16])
+def test_harmonic_needs_enough_samples_per_cycle(spc):
+    """Below harmonic.min_samples_per_cycle (8 for 3 harmonics) the harmonic mode never
+    publishes a valid fit (before: the spike screen dropped genuine samples and aliased fits
+    were valid, C_L off by up to 1.5x the peak); above it, valid and right."""
+    from ullt_ros.estimation.harmonic import min_samples_per_cycle
+    dt = PERIOD / spc
+    times = [0.013 + i * dt for i in range(30 * spc)]
+    out = feed(make("harmonic"), [sample(t) for t in times])
+    if spc < min_samples_per_cycle(3):
+        assert not any(e.valid for e in out)
+        assert out[-1].status & (Status.FREQUENCY_OUT_OF_RANGE | Status.WARMING_UP)
+    else:
+        peak = clean_peaks("harmonic")["CL"]
+        late = out[len(out) // 2:]
+        assert all(e.valid for e in late)
+        clean = make("harmonic")
+        ref = feed(clean, [sample(i * DT / 4) for i in range(32 * SPC * 4)])
+        td = np.array([e.t for e in ref if e.valid])
+        cd = np.array([e.CL for e in ref if e.valid])
+        assert max(abs(e.CL - np.interp(e.t, td, cd)) for e in late) <= 0.01 * peak
+
 # ============================================================ bursts and jitter
 def burst_times(t_end, pair=20e-6, gap=0.05):
     """Stamps in pairs pair [s] apart, one pair every gap [s] (a wall-clock-stamped sim)."""

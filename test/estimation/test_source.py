@@ -35,6 +35,22 @@ def test_lock_passes_to_a_frame_rejected_for_the_release_time():
         lock.check(_s("wing", 4), 1.52 * RELEASE_AFTER)
 
 
+def test_the_release_clock_is_each_frame_s_own():
+    """A third frame is not taken on the clock another frame started."""
+    lock = SourceLock()
+    lock.check(_s("wing", 0), 0.0)
+    for i, t in enumerate((0.2, 0.6)):
+        with pytest.raises(RejectedSample):
+            lock.check(_s("sim_b", 1 + i), t * RELEASE_AFTER)
+    with pytest.raises(RejectedSample):
+        lock.check(_s("sim_c", 3), 1.21 * RELEASE_AFTER)     # sim_b's clock has run out
+    assert lock.frame_id == "wing"
+    lock.check(_s("sim_b", 4), 1.22 * RELEASE_AFTER)         # ... and sim_b takes it
+    assert lock.frame_id == "sim_b"
+    with pytest.raises(RejectedSample):                      # every clock started afresh
+        lock.check(_s("sim_c", 5), 2.3 * RELEASE_AFTER)
+
+
 def test_a_stalled_node_keeps_its_source():
     """The node stopped for longer than RELEASE_AFTER (SIGSTOP, a VM stall) while both
     sources published: when it resumes, the other source's backlog may come first, but the

@@ -56,6 +56,9 @@ GAP_START_CHORDS = 100.0
 #: the learned gap is never shorter than this many chord lengths of travel, so that a burst
 #: of closely spaced stamps does not make every later sample of a normal stream a "jump"
 GAP_FLOOR_CHORDS = 0.5
+#: a held forward jump J is also confirmed by the next sample J later (+-this fraction of J):
+#: the stream goes on at a rate lower than the gap limit allows (a 100 Hz stream now at 5 Hz)
+RATE_DROP_TOLERANCE = 0.25
 #: stamps beyond +-MAX_STAMP_S (3,200 years) are garbage, refused ("bad_stamp")
 MAX_STAMP_S = 1e11
 MAX_STAMP_NS = round(MAX_STAMP_S * NS_PER_S)
@@ -323,7 +326,10 @@ class LoadEstimator:
                 p = self._pending
                 if p is not None:
                     dp = stamp - p[0]
-                    if 0 < dp <= gap:                # the jumped timeline continues: resync
+                    jump = p[0] - last
+                    # the jumped timeline continues (within the gap after the held stamp, or
+                    # about the held jump later: the rate dropped more than GAP_FACTOR-fold)
+                    if 0 < dp <= gap or 0 < jump and abs(dp - jump) <= RATE_DROP_TOLERANCE * jump:
                         self._resync()
                         if p[5]:                     # (a forward jump was answered: use it)
                             self._process(*p[:5])
@@ -338,8 +344,9 @@ class LoadEstimator:
                 raise RejectedSample("out_of_order", f"stamp t={stamp * 1e-9:.9f} is older "
                                      f"than the last ({last * 1e-9:.9f}) by more than the gap "
                                      f"limit: a new timeline if the next sample follows it")
-            self._pending = None                     # back on the timeline: it was a glitch
-        return self._process(stamp, q, U, rates, accels)
+        est = self._process(stamp, q, U, rates, accels)
+        self._pending = None        # back on the timeline: the held jump was a glitch (cleared
+        return est                  # only now: a refused sample leaves it held)
 
     def _gap_ns(self, U: float) -> int:
         """The stamp jump [ns] that resynchronises: ``max_gap``, else GAP_FACTOR x the largest
@@ -348,7 +355,8 @@ class LoadEstimator:
         if self._max_gap_ns is not None:
             return self._max_gap_ns
         iv = self._intervals
-        chord_time = self.cbar / U * NS_PER_S
+        # (a speed below min_speed counts as min_speed: 1e-300 m/s must not overflow)
+        chord_time = self.cbar / max(U, self._config.min_speed) * NS_PER_S
         if len(iv) >= GAP_MIN_INTERVALS:
             return max(GAP_FACTOR * self._interval_max, round(GAP_FLOOR_CHORDS * chord_time))
         return round(GAP_START_CHORDS * chord_time)

@@ -27,6 +27,11 @@ __all__ = ["HarmonicTracker", "dominant_crossings", "harmonic_fit", "harmonic_ev
 # -- thresholds, each with its reason ------------------------------------------------------
 #: fewest samples before a fit is tried (a 3-harmonic fit of 3 channels needs > 7 per channel)
 MIN_SAMPLES = 16
+#: fewest samples a cycle a fit is published from: the spike screen's floor holds from 8 (a
+#: smooth motion is then at most 0.29 of its amplitude from the median of 5 neighbours), and N
+#: harmonics need more than 2N (Nyquist); below, screened and fitted at 5-7 a cycle, aliased
+#: fits were valid with C_L errors up to 1.5x the peak (``min_samples_per_cycle``)
+MIN_SAMPLES_PER_CYCLE = 8
 #: zero-crossing hysteresis as a fraction of the channel amplitude (noise must not add crossings)
 CROSSING_HYSTERESIS = 0.1
 #: relative change of the last period that counts as a frequency change (and drops old cycles)
@@ -76,6 +81,11 @@ MAX_OUTLIER_FRACTION = 0.1
 OUTLIER_ABS_FLOOR = 1e-9
 #: fitted harmonic amplitudes above this multiple of the plausibility bound: corrupted state
 MAX_HARMONIC_BOUND = 2.0
+
+
+def min_samples_per_cycle(n_harmonics: int) -> int:
+    """Samples a cycle below which a fit of ``n_harmonics`` is not published."""
+    return max(MIN_SAMPLES_PER_CYCLE, 2 * n_harmonics + 2)
 
 
 class HarmonicTracker:
@@ -253,9 +263,9 @@ class HarmonicTracker:
         spc *= 2 * math.pi / omega / T
         self._refit_every = int(max(1, min(MAX_REFIT_INTERVAL, spc // self.refits_per_cycle))) \
             if math.isfinite(spc) else INITIAL_REFIT_INTERVAL
-        if not (0 < ks[1] <= self.table.k_max):
-            self._status = int(Status.FREQUENCY_OUT_OF_RANGE)
-            return
+        if not (0 < ks[1] <= self.table.k_max) or not spc >= min_samples_per_cycle(N):
+            self._status = int(Status.FREQUENCY_OUT_OF_RANGE)   # (or too few samples a cycle
+            return                                              # to resolve the harmonics)
         if rel_res > MAX_RELATIVE_RESIDUAL:
             self._unlock()
             return

@@ -8,8 +8,8 @@ info), so a source is told by what the samples carry:
 * ``frame_id`` (the header's): the first sample's frame is the source; samples of another
   frame are rejected (``other_source``). When another frame has been rejected for
   ``release_after`` seconds (arrival time) with no sample of the locked source in between, the
-  lock passes to it (a restarted simulator with another frame is taken up). The clock starts
-  at the first rejection, not at the locked source's last sample: a node that was stopped
+  lock passes to it (a restarted simulator with another frame is taken up). Each frame's clock
+  starts at its own first rejection, not at the locked source's last sample: a node that was stopped
   (a stall of its process or of the machine) and finds both sources' samples waiting keeps
   its source, since the locked source's backlog arrives within the release time.
 * two sources with the same frame: their stamps interleave (out of order, repeated or
@@ -33,6 +33,8 @@ POLICIES = ("first", "all")
 #: overflowed a transport queue) is not released while a second source keeps arriving (seen
 #: in CI with 2 s)
 RELEASE_AFTER = 5.0
+#: other frames whose rejection time is kept at once
+MAX_CLOCKS = 16
 
 
 class SourceLock:
@@ -46,7 +48,9 @@ class SourceLock:
         self.frame_id: str | None = None     # the locked source's frame (None: not locked)
         self.other: str | None = None        # the last other frame seen
         self.rejected = 0                    # samples rejected as another source's
-        self._other_since: float | None = None   # first rejection since the locked sample
+        # per other frame, its first rejection since the locked source's last sample (at most
+        # MAX_CLOCKS frames: garbage frame ids cannot grow it)
+        self._since: dict[str, float] = {}
 
     def check(self, sample: Sample, now: float) -> None:
         """Raise ``RejectedSample('other_source')`` if ``sample`` (arrived at ``now`` [s],
@@ -56,13 +60,16 @@ class SourceLock:
         frame = sample.frame_id
         if self.frame_id is None or frame == self.frame_id:
             self.frame_id = frame
-            self._other_since = None
+            if self._since:
+                self._since.clear()
             return
-        if self._other_since is None:
-            self._other_since = now
-        elif now - self._other_since >= self.release_after:   # rejected that long: taken
+        since = self._since.get(frame)
+        if since is None:
+            if len(self._since) < MAX_CLOCKS:
+                self._since[frame] = now
+        elif now - since >= self.release_after:  # this frame rejected that long: taken
             self.frame_id = frame
-            self._other_since = None
+            self._since.clear()
             return
         self.other = frame
         self.rejected += 1
