@@ -545,11 +545,15 @@ def test_bursts_values_at_stamps(which, give, mode):
 
 
 @pytest.mark.parametrize("mode", MODES)
-@pytest.mark.parametrize("give", ["none", "vel"])
+@pytest.mark.parametrize("give", ["none", "vel", "both"])
 def test_bursts_field_case(mode, give):
     """The field fault: a sim stepping the motion every 23 ms, published in pairs stamped
     17 us apart every 46 ms by the wall clock (values do not match the stamps): no false
-    valid (3x the clean peak)."""
+    valid (3x the clean peak). Harmonic (a least-squares fit over whole cycles) and state
+    space with given rates and accelerations are valid most of the time. State space with
+    estimated derivatives is not: the first sample of each pair makes a half-formed node a
+    step off the pair means, so the nodes never look like a smooth motion and the
+    estimates are IMPLAUSIBLE (before: valid, C_L up to 1.9x the clean peak off)."""
     est = make(mode)
     out = []
     for i in range(int(12 * PERIOD / 0.023)):
@@ -557,8 +561,77 @@ def test_bursts_field_case(mode, give):
         ts = (i // 2) * 0.046 + (i % 2) * 17e-6
         out.append(est.push(sample(tv, give, stamp=round(ts * 1e9))))
     assert_no_false_valid(out, clean_peaks(mode, give), "field bursts")
-    assert sum(e.valid for e in out) > len(out) / 2
+    if mode == "state_space" and give != "both":
+        late = out[len(out) // 3:]
+        assert all(e.status & Status.IMPLAUSIBLE for e in late)
+    else:
+        assert sum(e.valid for e in out) > len(out) / 2
 
+
+
+@pytest.mark.parametrize("over", [dict(heave=0.2 * H0), dict(heave=0.8 * H0),
+                                  dict(pitch=0.3 * A0)], ids=["heave0.2", "heave0.8", "pitch0.3"])
+def test_state_space_glitch_below_the_outlier_threshold_is_implausible(over):
+    """A glitch too small for the outlier test (it is within twice the nodes' range) bends
+    the estimated derivatives: the estimates whose derivative nodes hold it are IMPLAUSIBLE
+    (the older nodes' quartic misses the newest), and every valid one stays within 6 % of
+    the clean peak (before: valid, C_L 10-38x the peak)."""
+    times = clean_times()
+    clean = clean_run("state_space")
+    peak = clean_peaks("state_space")["CL"]
+    samples = [sample(t) for t in times]
+    q = kin(times[I_FAULT])[0]
+    samples[I_FAULT] = sample(times[I_FAULT], **{k: q[("heave", "pitch").index(k)] + v
+                                                 for k, v in over.items()})
+    out = feed(make("state_space"), samples)
+    assert not isinstance(out[I_FAULT], RejectedSample)      # not an outlier: accepted
+    assert not any(e.valid for e in out[I_FAULT:I_FAULT + ss.DERIV_NODES])
+    for a, b in zip(out[I_FAULT:], clean[I_FAULT:]):
+        if not isinstance(a, RejectedSample) and a.valid:
+            assert abs(a.CL - b.CL) <= 0.06 * peak, (a.CL, b.CL)
+    assert all(e.valid for e in out[I_FAULT + 3 * ss.DERIV_NODES:])
+
+
+@pytest.mark.parametrize("spc", [10, 12, 20])
+def test_state_space_estimated_derivatives_need_enough_samples_per_cycle(spc):
+    """Accelerations estimated from positions sampled coarsely are wrong (13 % of the C_L
+    peak at 12 samples a cycle, 44 % at 8): the nodes are inconsistent with a smooth motion
+    and the estimates IMPLAUSIBLE; at 20 a cycle valid within 3 %."""
+    dt = PERIOD / spc
+    times = [i * dt for i in range(20 * spc)]
+    out = feed(make("state_space"), [sample(t) for t in times])
+    late = out[len(out) // 2:]
+    if spc <= 12:
+        assert not any(e.valid for e in out)
+        return
+    ref = feed(make("state_space"), [sample(t, "both") for t in times])
+    peak = max(abs(e.CL) for e in ref[len(ref) // 2:])
+    assert all(e.valid for e in late)
+    assert max(abs(a.CL - b.CL) for a, b in zip(late, ref[len(ref) // 2:])) <= 0.03 * peak
+
+
+@pytest.mark.parametrize("give", ["none", "both"])
+def test_state_space_noisy_positions_need_given_derivatives(give):
+    """Position noise of 0.1 % of the amplitude: differentiated twice it gives C_L errors of
+    10-300 % of the peak at 33-99 samples a cycle; those estimates are IMPLAUSIBLE. With the
+    rates and accelerations given nothing is differentiated: valid, within 1 %."""
+    rng = np.random.default_rng(7)
+    times = clean_times(16 * SPC)
+    noisy = []
+    for t in times:
+        q = kin(t)[0]
+        noisy.append(sample(t, give, heave=q[0] + 1e-3 * H0 * rng.standard_normal(),
+                            pitch=q[1] + 1e-3 * A0 * rng.standard_normal()))
+    out = feed(make("state_space"), noisy)
+    late = out[len(out) // 2:]
+    if give == "none":
+        assert not any(e.valid for e in late)
+        assert all(e.status & Status.IMPLAUSIBLE for e in late)
+    else:
+        ref = feed(make("state_space"), [sample(t, "both") for t in times])[len(out) // 2:]
+        peak = clean_peaks("state_space", "both")["CL"]
+        assert all(e.valid for e in late)
+        assert max(abs(a.CL - b.CL) for a, b in zip(late, ref)) <= 0.01 * peak
 
 # ============================================================ speeds and frequencies
 @pytest.mark.parametrize("mode", MODES)

@@ -18,7 +18,9 @@ the last few nodes (one node per stamp or per burst), accelerations from given v
 when there are. The E1 u' and E2 u'' terms use them directly. The lag states start at rest:
 the wing is taken to be at rest before the first sample; if it was not (it moves at the first
 samples), the estimates are WARMING_UP until the start-up transient's residue-weighted bound
-has decayed to 1 %. Samples that jump away from the recent motion are refused as outliers;
+has decayed to 1 %. Estimated derivatives are trusted only from nodes that look like a smooth
+motion (the quartic through the older nodes lands near the newest; else IMPLAUSIBLE for a
+window). Samples that jump away from the recent motion are refused as outliers;
 non-finite or implausible lag states reset the stepper. Theory: docs/estimation.md §3, §5.3.
 """
 from __future__ import annotations
@@ -65,6 +67,18 @@ CLUSTER_FRACTION = 0.25
 #: ... and a sample within this reduced time (ds = 2U dt/cbar) of it, whatever the interval
 #: history (the first samples of a bursty stream; a 5 kHz stream at 10 chords/s is not merged)
 CLUSTER_DS = 1e-3
+#: consistency of the derivative nodes: the quartic through the 5 older nodes, extrapolated to
+#: the newest, must land within this fraction of the nodes' range (per channel estimated; the
+#: one residual degree of freedom of the fit, = the fifth difference on uniform nodes). A
+#: smooth motion misses by (2 pi / samples a cycle)^5 of its amplitude (2.5e-4 at 33 a cycle);
+#: a glitch below the outlier threshold or a motion sampled too coarsely for estimated
+#: accelerations misses by more: that estimate and the next ones, DERIV_NODES in all, are
+#: IMPLAUSIBLE (docs §3.4; before, a heave glitch of 0.2 amplitude gave valid C_L 10-38x the
+#: peak, 12 samples a cycle 13 % errors, 0.1 % position noise 10-300 %)
+CONSISTENCY_TOL = 0.01
+#: ... with this floor of the range, a fraction of the plausibility bound (a still channel's
+#: rounding noise is not an inconsistency)
+CONSISTENCY_FLOOR = 1e-6
 #: outlier test: a sample farther than SPIKE_FACTOR x max(range of the derivative nodes,
 #: SPIKE_FLOOR x the plausibility bound) from the linear extrapolation of the last two nodes,
 #: in any mode, is rejected (a 10x glitch is > 4.5x the motion's range away; the extrapolation
@@ -188,11 +202,14 @@ class StateSpaceStepper:
         self._bounds = b
         # (float tuples: no numpy scalars in the per-sample checks)
         if b is None:                                # no bounds: no outlier test, no checks
+            self._cfloor = (0.0,) * 6
             self._floor = (math.inf,) * 3
             self._xmax = math.inf
             self._rmax_b = self._amax_b = (math.inf,) * 3
         else:
             self._floor = tuple((SPIKE_FLOOR * b.q).tolist())
+            # consistency floors: positions, and velocities per second (per ts = cbar/(2U))
+            self._cfloor = tuple((CONSISTENCY_FLOOR * np.concatenate([b.q, b.rate])).tolist())
             self._xmax = float(b.state.max())          # (the largest mode's bound)
             self._rmax_b, self._amax_b = tuple(b.rate.tolist()), tuple(b.accel.tolist())
 
@@ -209,6 +226,7 @@ class StateSpaceStepper:
         self._acc = (0.0, 0.0, 0.0)
         self._complete = False                       # the last sample's derivatives were
         self._outliers = 0                           # consecutive outliers
+        self._suspect = 0                            # IMPLAUSIBLE for that many samples more
         self._s = 0.0                                # reduced time since the first sample
         self._start: bool | None = None              # None: not classified; True: from rest
         self._settled = False                        # start-up transient below STARTUP_DECAY
@@ -236,11 +254,16 @@ class StateSpaceStepper:
         r, acc = rates, accels
         complete = True
         if r is None or acc is None or _has_nan(r) or _has_nan(acc):
-            est1, est2, complete = self._derivatives()
+            est1, est2, complete, bad = self._derivatives(r, acc, ts)
             r = est1 if r is None else tuple(e if v != v else v for v, e in zip(r, est1))
             acc = est2 if acc is None else tuple(e if v != v else v for v, e in zip(acc, est2))
-            if not complete:
+            if bad:                                  # nodes inconsistent with a smooth
+                self._suspect = DERIV_NODES          # motion: not valid until the window has
+            if not complete:                         # been consistent for a whole length
                 status |= _WARMING_UP
+            elif self._suspect:
+                self._suspect -= 1
+                status |= _IMPLAUSIBLE
         self._complete = complete
         self.rates = r                               # du/dt, for the power
         self._acc = acc
@@ -330,20 +353,43 @@ class StateSpaceStepper:
             del nt[0]
             del ny[0]
 
-    def _derivatives(self):
-        """(du/dt, d2u/dt2, complete) at the newest sample from the local polynomial (degree
-        ``DERIV_DEGREE``, least squares over the last ``DERIV_NODES`` nodes); accelerations of
-        channels whose velocities are given at every node come from the velocity fit."""
+    def _derivatives(self, rates, accels, ts):
+        """(du/dt, d2u/dt2, complete, inconsistent) at the newest sample from the local
+        polynomial (degree ``DERIV_DEGREE``, least squares over the last ``DERIV_NODES`` nodes);
+        accelerations of channels whose velocities are given at every node come from the
+        velocity fit. ``inconsistent``: a channel estimated here misses the extrapolation of
+        its older nodes by more than ``CONSISTENCY_TOL`` of their range (``rates`` and
+        ``accels`` as given to ``step``: which channels are estimated; ``ts`` = cbar/(2U))."""
         nt = self._nt
         n = len(nt)
         if n < 2:
-            return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), False
+            return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), False, False
         W, h = self._weights(nt)
-        c1, c2 = W.dot(self._Y[DERIV_NODES - n:]).tolist()   # (2, 6): c1, c2 of the fit
+        Yn = self._Y[DERIV_NODES - n:]
+        c1, c2, miss = W.dot(Yn).tolist()            # (3, 6): c1, c2 of the fit; the miss
         f2 = 2.0 / (h * h)
         rate = (c1[0] / h, c1[1] / h, c1[2] / h)
         acc = tuple(c1[3 + m] / h if c1[3 + m] == c1[3 + m] else c2[m] * f2 for m in range(3))
-        return rate, acc, n >= DERIV_NODES
+        complete = n >= DERIV_NODES
+        bad = False
+        if complete:
+            rng = None
+            for m in range(3):
+                if rates is None or rates[m] != rates[m]:
+                    col = m                          # rate and acceleration from positions
+                elif accels is None or accels[m] != accels[m]:
+                    col = m if c1[3 + m] != c1[3 + m] else 3 + m    # acceleration only
+                else:
+                    continue
+                e = abs(miss[col])
+                fl = self._cfloor[m] if col < 3 else self._cfloor[3 + m] / ts
+                if e > CONSISTENCY_TOL * fl:         # (the range is needed only then)
+                    if rng is None:
+                        rng = (Yn.max(axis=0) - Yn.min(axis=0)).tolist()
+                    if not e <= CONSISTENCY_TOL * max(rng[col], fl):     # (NaN: bad)
+                        bad = True
+                        break
+        return rate, acc, complete, bad
 
     def _weights(self, nt):
         """Rows c1, c2 of the least-squares polynomial fit y(x) = sum c_j x^j on the nodes,
@@ -369,10 +415,15 @@ class StateSpaceStepper:
         _, sol, info = _dposv(A.T.dot(A), A.T)
         if info:                                     # (not positive definite: never seen)
             sol = np.linalg.lstsq(A, np.eye(n), rcond=None)[0]
-        W = np.zeros((2, n))
+        W = np.zeros((3, n))
         W[0] = sol[1]
         if deg >= 2:
             W[1] = sol[2]
+        if deg < n - 1:              # one residual degree of freedom (or more): the row that
+            R = -A[-1].dot(sol)      # gives newest value - the fit of the others at it
+            R[-1] += 1.0             # (the residual at the newest node over its own weight)
+            if R[-1] > 1e-12:
+                W[2] = R / R[-1]
         return W
 
     def _startup(self, q, r, a, ds, complete) -> int:
