@@ -83,6 +83,33 @@ def test_lossless_outputs_write_everything_and_finalize(tmp_path):
     assert rerun_cli("rrd", "verify", tmp_path / "o.rrd").returncode == 0
 
 
+def test_two_threads_writing_lose_and_mix_nothing(tmp_path):
+    """The node writes from its executor and, after a model rebuild, from the build thread:
+    two threads writing at once (the ring has one producer: before the lock, records were
+    lost or overlapped) give every message intact in the bag read back."""
+    import threading
+    from ullt_ros.formats.bag_reader import read_bag
+    out = Outputs(str(tmp_path / "bag"), None, lossless=True)
+    ids = [out.add_topic(f"/t{k}", LOADS_TYPE) for k in range(2)]
+    n = 20000
+
+    def writer(k):
+        for i in range(n):
+            out.write(ids[k], _loads(i), T0 + 2 * i + k, BAG)
+    threads = [threading.Thread(target=writer, args=(k,)) for k in range(2)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join(120)
+    st = out.close()
+    assert st.closed and not st.bag_error and st.recorded == 2 * n, st
+    recs = read_bag(tmp_path / "bag", types=[LOADS_TYPE]).records
+    assert len(recs) == 2 * n
+    for k in range(2):
+        mine = [r for r in recs if r.topic == f"/t{k}"]
+        assert [r.log_time_ns for r in mine] == [T0 + 2 * i + k for i in range(n)]
+        assert all(r.data == _loads(i) for i, r in enumerate(mine))
+
 def test_a_full_ring_drops_and_counts_never_blocks(tmp_path):
     out = Outputs(str(tmp_path / "bag"), None, ring_bytes=64 * 1024)
     lid = out.add_topic("/l", LOADS_TYPE)

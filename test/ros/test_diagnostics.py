@@ -40,6 +40,18 @@ def test_error_when_input_arrives_but_nothing_valid_is_published():
     assert level == WARN
 
 
+def test_estimator_failures_are_an_error_although_answered_as_rebuilding():
+    """An exception in the estimator is answered with MODEL_REBUILDING (no values): a
+    transient status, but nothing will mend it: ERROR (before: WARN)."""
+    c = {"received": 100, "published": 100, "published_invalid_values": 100,
+         "rejected": 100, "rejected_estimator_error": 100}
+    level, msg, _ = build_status(_window({}, c, last_status=16))
+    assert level == ERROR and "the estimator failed on 100 samples" in msg
+    level, _, _ = build_status(_window(c, dict(c, received=200, published=200,
+                                               published_invalid_values=200), last_status=16))
+    assert level == WARN                         # no failure in this window: rebuilding
+
+
 def test_stale_without_input_and_build_errors_win():
     assert build_status(_window({}, {}))[0] == STALE
     level, msg, _ = build_status(_window({}, {}, build_error="model build failed: x"))

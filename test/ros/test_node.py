@@ -425,6 +425,16 @@ class TestDriven:
         assert m.estimator_mode == WingLoads.MODE_HARMONIC
         assert m.status & MODEL_REBUILDING == 0
 
+    def test_list_parameter_set_at_run_time(self, drv):
+        """Through the parameter service a double array arrives as array.array (rclpy):
+        accepted and applied (before: refused, "must be a list")."""
+        before = list(drv.get("wrench_reference"))
+        r = drv.set("wrench_reference", [0.01, 0.0, -0.02])
+        assert r.successful, r.reason
+        assert list(drv.get("wrench_reference")) == pytest.approx([0.01, 0.0, -0.02])
+        assert not drv.set("wrench_reference", [0.01, 0.0]).successful     # still checked
+        assert drv.set("wrench_reference", before).successful
+
     def test_rejected_sample_warning_is_throttled(self, drv):
         """50 bad samples in 1 s: far fewer than 50 warning lines (warn_throttle 2 s)."""
         d0 = drv.diag.fresh(drv.node, "drv")

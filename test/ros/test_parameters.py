@@ -76,3 +76,17 @@ def test_config_files_apply_under_a_namespace(tmp_path):
     text = _until_ready(p, log)
     assert "ready: tapered wing, span 0.15 m, chord 0.04 m, state_space mode, 16 stations" \
         in text, text
+
+
+def test_a_refused_start_leaves_no_bag_and_no_rrd(tmp_path):
+    """A configuration the model build refuses (max_speed below min_speed) with recording and
+    Rerun on: exit 2 with one line, and no bag folder or .rrd left behind (before: an
+    unfinalized 37-byte bag, which also made the next run with that record_path refuse)."""
+    bag, rrd = tmp_path / "bag", tmp_path / "r.rrd"
+    r = subprocess.run([str(BIN / "loads_node"), "--ros-args", "-p", "max_speed:=0.001",
+                        "-p", "record:=true", "-p", f"record_path:={bag}",
+                        "-p", "rerun_mode:=save", "-p", f"rerun_path:={rrd}"],
+                       capture_output=True, text=True, timeout=60, env=ros_env(random_domain()))
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "max_speed" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert not bag.exists() and not rrd.exists()

@@ -37,3 +37,18 @@ def test_samples_planform_shape_is_kept():
     root, tip = w.chord([0.0])[0], w.chord([0.2])[0]
     assert root / tip == pytest.approx(2.0)
     assert math.isclose(w.mean_chord, 0.05, rel_tol=1e-3)
+
+
+def test_simulator_parameters_are_read_only():
+    """kinematics_sim reads its parameters at start: a change at run time is refused, not
+    accepted and ignored."""
+    from ullt_ros.ros.declare import descriptor
+    assert all(p.read_only and descriptor(p).read_only for p in P.SIM_PARAMS)
+
+
+def test_double_arrays_from_the_parameter_service_are_lists():
+    import array
+    assert P.validate("wrench_reference", array.array("d", [0.0, 0.1, 0.0])) is None
+    assert P.validate("harmonic_amplitudes", array.array("d", [0.3]), P.SIM_PARAMS) is None
+    assert P.validate("wrench_reference", array.array("d", [0.0])) is not None
+    assert P.coerce("wrench_reference", array.array("d", [1.0, 2.0, 3.0])) == [1.0, 2.0, 3.0]

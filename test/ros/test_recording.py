@@ -428,3 +428,47 @@ def test_rerunlog_off_and_bad_mode():
         RerunLog("bogus")
     with pytest.raises(ValueError):
         RerunLog("save", path="")
+
+
+@pytest.mark.timeout(120)
+def test_sim_time_without_clock_records_one_clock(tmp_path):
+    """use_sim_time with no /clock: the samples' stamps are the log times, and so are the
+    messages without a stamp (model, diagnostics): the newest sample stamp, 0 before any
+    (before: the system time, so one bag held two clocks 57 years apart). A real node in
+    this process, its bag read back."""
+    import rclpy
+    from rclpy.serialization import serialize_message
+    from ullt_msgs.msg import WingKinematics
+    from ullt_ros.formats.bag_reader import read_bag
+    from ullt_ros.ros.loads_node import LoadsNode
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, args=["--ros-args", "-p", "use_sim_time:=true",
+                                  "-p", "record:=true", "-p", f"record_path:={tmp_path / 'b'}"])
+    node = LoadsNode(context=ctx)
+    try:
+        for i in range(200):                     # sim stamps from 1 s, 1 kHz
+            m = WingKinematics()
+            t = 1_000_000_000 + i * 1_000_000
+            m.header.stamp.sec, m.header.stamp.nanosec = divmod(t, 10**9)
+            m.header.frame_id = "wing"
+            m.freestream_speed = 0.1
+            m.heave = 0.005 * math.sin(2 * math.pi * 0.127 * t * 1e-9)
+            for f in ("heave_rate", "pitch_rate", "flap_rate", "heave_accel", "pitch_accel",
+                      "flap_accel", "pitch_pivot"):
+                setattr(m, f, math.nan)
+            node._on_kinematics(serialize_message(m))
+        node._diag_tick()
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+    recs = read_bag(tmp_path / "b").records
+    by = {}
+    for r in recs:
+        by.setdefault(r.topic, []).append(r.log_time_ns)
+    assert len(by["/loads_node/kinematics"]) == 200
+    assert by["/loads_node/model"] == [0]                    # before the first sample
+    assert by["/diagnostics"] == [1_199_000_000]             # the newest sample's stamp
+    assert max(r.log_time_ns for r in recs) == 1_199_000_000
+    info = yaml.safe_load((tmp_path / "b" / "metadata.yaml").read_text())
+    assert info["rosbag2_bagfile_information"]["duration"]["nanoseconds"] == 1_199_000_000

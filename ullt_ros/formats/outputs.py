@@ -34,6 +34,7 @@ import select
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections import Counter
 from dataclasses import asdict, dataclass, field
@@ -82,7 +83,9 @@ class OutputStatus:
 
 
 class Outputs:
-    """The node-side handle of one output process (started here)."""
+    """The node-side handle of one output process (started here). Thread-safe: the ring has a
+    single producer, so every call that writes to it holds one lock (the node writes from its
+    executor and, after a model rebuild, from the build thread)."""
 
     def __init__(self, bag_path: str | None = None, rerun: RerunConfig | None = None, *,
                  ring_bytes: int = RING_BYTES, lossless: bool = False,
@@ -98,6 +101,7 @@ class Outputs:
         self._topics = 0
         self._lines = b""
         self._closed = False
+        self._lock = threading.Lock()
         config = {"capacity": ring_bytes, "bag": bag_path, "bag_chunk": bag_chunk,
                   "nice": nice, "rerun": asdict(rerun) if rerun is not None else None}
         mem = create_memory(Ring.size(ring_bytes))
@@ -121,21 +125,26 @@ class Outputs:
     # -- the hot path -----------------------------------------------------------------------
     def write(self, topic: int, data, time_ns: int, flags: int) -> bool:
         """Queue one message (a copy); False if it was dropped (ring full, process gone)."""
-        if self.ring.put(_MESSAGE, flags, topic, time_ns, data):
-            if self.ring.head - self._committed >= _COMMIT_BYTES \
-                    or time.monotonic_ns() - self._last_commit >= self._commit_ns:
-                self.flush()
-            return True
-        if self.lossless and self._wait_put(_MESSAGE, flags, topic, time_ns, data):
-            return True
-        if flags & BAG:
-            self.dropped_bag += 1
-        if flags & RERUN:
-            self.dropped_rerun += 1
-        return False
+        with self._lock:
+            if self.ring.put(_MESSAGE, flags, topic, time_ns, data):
+                if self.ring.head - self._committed >= _COMMIT_BYTES \
+                        or time.monotonic_ns() - self._last_commit >= self._commit_ns:
+                    self._flush()
+                return True
+            if self.lossless and self._wait_put(_MESSAGE, flags, topic, time_ns, data):
+                return True
+            if flags & BAG:
+                self.dropped_bag += 1
+            if flags & RERUN:
+                self.dropped_rerun += 1
+            return False
 
     def flush(self) -> None:
         """Publish what was queued to the output process (cheap; also called by ``write``)."""
+        with self._lock:
+            self._flush()
+
+    def _flush(self) -> None:
         self._last_commit = time.monotonic_ns()
         head = self.ring.head
         if head == self._committed or self._closed:
@@ -147,14 +156,15 @@ class Outputs:
             self._closed = True
 
     def _wait_put(self, kind, flags, topic, time_ns, data) -> bool:
-        self.flush()
+        """(with the lock held)"""
+        self._flush()
         while self.alive() and not self._closed:
             if self.ring.put(kind, flags, topic, time_ns, data):
                 return True
             if len(data) + 32 > self.ring.capacity // 2:
                 return False             # may never fit
             time.sleep(0.0005)
-            self.flush()
+            self._flush()
         return False
 
     # -- set-up and status ------------------------------------------------------------------
@@ -162,12 +172,13 @@ class Outputs:
         """Declare a topic (recorded with ``qos``, see ``recording.BagWriter.add_topic``);
         returns its id for ``write``."""
         from ullt_ros.formats.recording import qos_profiles
-        self._topics += 1
         body = json.dumps({"name": name, "type": type_name, "qos": qos_profiles(qos)}).encode()
-        if not self.ring.put(_TOPIC, 0, self._topics, 0, body):
-            self._wait_put(_TOPIC, 0, self._topics, 0, body)
-        self.flush()
-        return self._topics
+        with self._lock:
+            self._topics += 1
+            if not self.ring.put(_TOPIC, 0, self._topics, 0, body):
+                self._wait_put(_TOPIC, 0, self._topics, 0, body)
+            self._flush()
+            return self._topics
 
     def alive(self) -> bool:
         return self.proc.poll() is None
@@ -208,11 +219,12 @@ class Outputs:
         """Write everything queued, finalize the files, stop the process; its last status."""
         if self._closed and not self.alive():
             return self.poll()
-        if self.alive() and not self._closed:
-            if not self.ring.put(_CLOSE, 0, 0, 0, b""):
-                self._wait_put(_CLOSE, 0, 0, 0, b"")
-            self.flush()
-        self._closed = True
+        with self._lock:
+            if self.alive() and not self._closed:
+                if not self.ring.put(_CLOSE, 0, 0, 0, b""):
+                    self._wait_put(_CLOSE, 0, 0, 0, b"")
+                self._flush()
+            self._closed = True
         try:
             os.close(self._wfd)
         except OSError:

@@ -4,8 +4,9 @@ state over the last diagnostics window (no ROS import: a test calls it directly)
 Levels are those of diagnostic_msgs/DiagnosticStatus: OK 0, WARN 1, ERROR 2, STALE 3. The
 status describes the last window only, so it clears when the cause is gone:
 
-* ERROR: the model could not be built, the recording failed, or input arrived in the window
-  but no valid estimate was published (other than while warming up or rebuilding);
+* ERROR: the model could not be built, the recording failed, the estimator raised on a sample,
+  or input arrived in the window but no valid estimate was published (other than while
+  warming up or rebuilding);
 * WARN: samples were rejected or undecodable, or skipped because the node could not keep up
   with its input, in the window, the estimate is not valid
   (warming up, rebuilding, unlocked ...), more than one publisher feeds the input, or
@@ -76,6 +77,9 @@ def build_status(w: Window) -> tuple[int, str, dict[str, str]]:
             and not (w.last_status or 0) & _TRANSIENT:
         problems.append((ERROR, f"{received} samples in {w.seconds:.1f} s but no valid "
                          f"estimate (status {w.last_status})"))
+    if d.get("rejected_estimator_error"):          # an exception: answered MODEL_REBUILDING,
+        problems.append((ERROR, f"the estimator failed on {d['rejected_estimator_error']} "
+                         "samples (see the log)"))       # but no rebuild will mend it
     if w.rebuilding:
         problems.append((WARN, "rebuilding the model"))
     if d.get("skipped_overload"):

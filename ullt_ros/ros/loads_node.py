@@ -114,21 +114,23 @@ class LoadsNode(Node):
         self._lev_timer = self.create_timer(self._values["lev_warning_period"], self._lev_tick)
         self._diag_timer = self.create_timer(self._values["diagnostics_period"], self._diag_tick)
         self._diag_t0 = time.monotonic()
-        self._open_outputs()
+        self._output_state()
+        self._model_msg: bytes | None = None
         self.model = ModelHolder(self._model_changed)
         self.model.rebuild(self._values, blocking=True)
-        if self.model.current() is None:
+        if self.model.current() is None:           # refused: no bag or .rrd is started
             raise RuntimeError(self.model.error or "model build failed")
+        self._open_outputs()
+        if self._model_msg is not None:            # the latched model published meanwhile
+            self._record("model", self._model_msg)
         v = self._values
         self.get_logger().info(
             f"ready: {v['planform']} wing, span {v['span']:g} m, chord {v['chord']:g} m, "
             f"{v['estimator_mode']} mode, {v['n_stations']} stations")
 
     # -- outputs: recording and Rerun, in an output process (formats.outputs) ---------------
-    def _open_outputs(self) -> None:
-        """Start the output process when recording or Rerun is on: every message the node
-        records or shows is then one copy into its shared-memory ring (``_record``); the
-        bag (MCAP + zstd) and the Rerun stream are written there, never in this process."""
+    def _output_state(self) -> None:
+        """The topics and the (empty) routes of the outputs, before they are opened."""
         v = self._values
         self.topics = {
             "kinematics": self.resolve_topic_name("~/kinematics"),
@@ -140,7 +142,7 @@ class LoadsNode(Node):
             "lev": self.resolve_topic_name("~/lev_warning"),
             "diagnostics": "/diagnostics",
         }
-        self.outputs = None
+        self.outputs: Outputs | None = None
         self._routes: dict[str, tuple[int, int]] = {}      # key -> (ring topic id, flags)
         self._out_logged: set = set()
         self._bag_path = (v["record_path"] or time.strftime("ullt_bag_%Y%m%d_%H%M%S")) \
@@ -150,6 +152,12 @@ class LoadsNode(Node):
         if v["profile"]:
             self._profile = StageTimes()
             self._profile_prev = 0
+
+    def _open_outputs(self) -> None:
+        """Start the output process when recording or Rerun is on: every message the node
+        records or shows is then one copy into its shared-memory ring (``_record``); the
+        bag (MCAP + zstd) and the Rerun stream are written there, never in this process."""
+        v = self._values
         rerun = v["rerun_mode"] != "off"
         if not self._bag_path and not rerun:
             return
@@ -165,12 +173,12 @@ class LoadsNode(Node):
         t = self.topics
         bag = BAG if self._bag_path else 0
         show = RERUN if rerun else 0
-        if bag:
-            self._route("kinematics", KINEMATICS_TYPE,
-                        self.get_publishers_info_by_topic(t["kinematics"]) or None, bag)
+        if bag:                   # the inputs' offered QoS: of the publishers known now
+            self._route("kinematics", KINEMATICS_TYPE,   # ([] if none is, not a made-up one)
+                        self.get_publishers_info_by_topic(t["kinematics"]), bag)
             if t["joint_states"]:
                 self._route("joint_states", JOINT_STATE_TYPE,
-                            self.get_publishers_info_by_topic(t["joint_states"]) or None, bag)
+                            self.get_publishers_info_by_topic(t["joint_states"]), bag)
         for key, type_name, pub, flags in (("loads", LOADS_TYPE, self.loads_pub, bag | show),
                                            ("model", MODEL_TYPE, self.model_pub, bag | show),
                                            ("wrench", WRENCH_TYPE, self.wrench_pub, bag),
@@ -234,12 +242,15 @@ class LoadsNode(Node):
         return self.get_clock().now().nanoseconds
 
     def _log_time(self, stamp_ns: int | None) -> int:
-        """Log time of a recorded message: the node clock, or the message stamp while a
-        simulated clock has not started (use_sim_time without /clock gives 0)."""
+        """Log time of a recorded message: the node clock; while a simulated clock has not
+        started (use_sim_time without /clock gives 0), the message stamp, or for a message
+        without one the newest sample stamp (0 before any): one clock in the bag."""
         now = self._clock_ns()
-        if now == 0 and stamp_ns is not None:
+        if now:
+            return now
+        if stamp_ns is not None:
             return stamp_ns
-        return now if now else time.time_ns()
+        return self._stamps[-1] if self._stamps else 0
 
     def _record(self, key: str, data: bytes, stamp_ns: int | None = None) -> None:
         """Queue ``data`` for the bag and/or Rerun (a copy; dropped and counted when the
@@ -353,7 +364,8 @@ class LoadsNode(Node):
             return
         self._pipeline = LoadsPipeline(est, v["frame_id"], P.wrench_frame(v))
         now = self.get_clock().now().nanoseconds
-        self._publish(self.model_pub, "model", model_bytes(est.info, now, v["frame_id"]))
+        self._model_msg = model_bytes(est.info, now, v["frame_id"])
+        self._publish(self.model_pub, "model", self._model_msg)
 
     # -- input ------------------------------------------------------------------------------
     def _throttled(self, key: str, message) -> None:

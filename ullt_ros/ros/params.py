@@ -6,8 +6,9 @@ mapping into the wing and ``EstimatorConfig`` the core needs.
 """
 from __future__ import annotations
 
+import array
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -126,7 +127,8 @@ PARAMS = (
           "(profile_<stage>_us, mean per sample over the window)", read_only=True),
 )
 
-SIM_PARAMS = (
+#: (read at start: all read-only, so that a change is refused rather than ignored)
+SIM_PARAMS = tuple(replace(p, read_only=True) for p in (
     Param("motion", "heave", "heave | pitch | flap (sinusoids) | flapping (flap + pitch with "
           "a phase lead, plus harmonics) | sweep", choices=MOTIONS),
     Param("sweep_motion", "heave", "the sinusoid swept (motion sweep)",
@@ -155,7 +157,7 @@ SIM_PARAMS = (
     Param("burst_period", 0.002, "timer period [s]", 1e-4, 1.0),
     Param("wait_for_subscribers", 0, "start only when this many subscribers matched (or after "
           "20 s)", 0, 1000),
-)
+))
 
 BY_NAME = {p.name: p for p in PARAMS}
 
@@ -175,6 +177,8 @@ def validate(name: str, value, table=PARAMS) -> str | None:
     if p is None:
         return None
     d = p.default
+    if isinstance(value, array.array):   # (a double array set through the parameter service)
+        value = value.tolist()
     if isinstance(d, bool):
         if not isinstance(value, bool):
             return f"{name} must be true or false, not {value!r}"
