@@ -657,17 +657,45 @@ def test_absurd_frequencies_never_valid_and_implausible(mode, k):
 
 @pytest.mark.parametrize("mode", MODES)
 def test_speed_too_low_then_back(mode):
-    """A stretch at U below min_speed is SPEED_TOO_LOW (state_space restarts: no wake without
-    a freestream); when the speed returns, valid estimates resume within the bound."""
+    """A stretch at U below min_speed (a dropout of the speed reading): the first
+    SPEED_CONFIRM - 1 samples are refused as speed outliers, then the estimator resyncs on
+    the new speed, SPEED_TOO_LOW (state_space restarts: no wake without a freestream); when
+    the speed returns, the same, and valid estimates resume within the documented bound and
+    are right (before: harmonic stayed valid through it, C_L up to 56 % off for 70 samples:
+    the slow speeds had entered the window's mean speed)."""
+    from ullt_ros.estimation.estimator import SPEED_CONFIRM
     times = clean_times(20 * SPC)
     samples = [sample(t, speed=1e-9 if I_FAULT <= i < I_FAULT + 20 else None)
                for i, t in enumerate(times)]
     est = make(mode)
     out = feed(est, samples)
-    assert all(e.status & Status.SPEED_TOO_LOW for e in out[I_FAULT:I_FAULT + 20])
+    k = SPEED_CONFIRM - 1
+    for part in (out[I_FAULT:I_FAULT + k], out[I_FAULT + 20:I_FAULT + 20 + k]):
+        assert all(isinstance(e, RejectedSample) and e.reason == "outlier" for e in part)
+    assert all(e.status & Status.SPEED_TOO_LOW for e in out[I_FAULT + k:I_FAULT + 20])
     assert_no_false_valid(out, clean_peaks(mode), "low speed")
     n, chords = recovery(out, I_FAULT + 20, times)
     assert chords <= documented_bound(mode)[1]
+    clean = clean_run(mode)
+    for a, b in zip(out[I_FAULT + 20:], clean[I_FAULT + 20:]):
+        if not isinstance(a, RejectedSample) and a.valid:
+            assert abs(a.CL - b.CL) <= 0.01 * clean_peaks(mode)["CL"]
+
+
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("speed", [300.0, 5.0, 2e-3, 1e-9])
+def test_one_speed_glitch_is_refused_and_costs_nothing(mode, speed):
+    """One sample's speed far off (300 m/s is inside the 340 m/s bound): refused as an outlier,
+    and the run continues exactly as if it had been dropped (before: valid, lift 2e5 N, and
+    in harmonic mode C_L up to 109 % off for a window)."""
+    times = clean_times()
+    samples = [sample(t) for t in times]
+    samples[I_FAULT] = sample(times[I_FAULT], speed=speed)
+    out = feed(make(mode), samples)
+    assert isinstance(out[I_FAULT], RejectedSample) and out[I_FAULT].reason == "outlier"
+    dropped = feed(make(mode), samples[:I_FAULT] + samples[I_FAULT + 1:])
+    for a, b in zip(out[I_FAULT + 1:], dropped[I_FAULT:]):
+        same(a, b)
 
 
 # ============================================================ corrupted state

@@ -35,6 +35,7 @@ from ullt_ros.ros.testing import (diag_values, fit_first_harmonic, ns_to_stamp, 
                          random_domain, reliable, ros_env, spin_for, spin_future,
                          spin_until, stamp_ns, start_loads_node, start_sim)
 from ullt_ros import ULLTSolver, Wing, heave  # noqa: E402
+from ullt_ros.estimation.estimator import SPEED_CONFIRM  # noqa: E402
 
 FREQ_OUT_OF_RANGE = WingLoads.STATUS_FREQUENCY_OUT_OF_RANGE
 MODEL_REBUILDING = WingLoads.STATUS_MODEL_REBUILDING
@@ -511,10 +512,14 @@ class TestDriven:
                 drv.answer(s)
         drv.i += 1 + int(600 * 50_000 / (drv.DT * 1e9))
         drv.answer(absurd[-1])
-        st = [drv.answers[s][-1].status for s in absurd]
+        # the burst's speed (0.1 m/s, the node's default U otherwise) is a change: its first
+        # SPEED_CONFIRM - 1 samples are refused as speed outliers, then the estimator resyncs
+        answered = [s for s in absurd if s in drv.answers]
+        assert absurd[SPEED_CONFIRM - 1:] == answered, len(answered)
+        st = [drv.answers[s][-1].status for s in answered]
         first = next((i for i, x in enumerate(st) if x & FREQ_OUT_OF_RANGE), None)
         assert first is not None, f"statuses {sorted(set(st))}"
-        tail = [drv.answers[s][-1] for s in absurd[first:]]
+        tail = [drv.answers[s][-1] for s in answered[first:]]
         assert not any(m.valid for m in tail)
         assert all(m.status & FREQ_OUT_OF_RANGE for m in tail[-300:])
         assert first < 100, f"{first} absurd samples answered before the tracker flagged them"
@@ -528,8 +533,10 @@ class TestDriven:
         ``min(4096, nan)`` sets the refit interval to 4096 samples (20 s here): every
         answer stays FREQUENCY_OUT_OF_RANGE until then."""
         assert drv.proc.alive()
-        m = drv.answer(drv.good(1)[0])          # answered at all
-        assert m.freestream_speed == U
+        # back at the default speed: SPEED_CONFIRM - 1 speed outliers, then answered
+        good = drv.good(SPEED_CONFIRM)
+        m = drv.answer(good[-1])                # answered at all
+        assert m.freestream_speed == U and not any(s in drv.answers for s in good[:-1])
         drv.until_valid(max_samples=int(10 * PERIOD / drv.DT))
         assert drv.proc.alive()
 

@@ -59,6 +59,13 @@ GAP_FLOOR_CHORDS = 0.5
 #: a held forward jump J is also confirmed by the next sample J later (+-this fraction of J):
 #: the stream goes on at a rate lower than the gap limit allows (a 100 Hz stream now at 5 Hz)
 RATE_DROP_TOLERANCE = 0.25
+#: a speed that differs from the last accepted sample's by more than this fraction of the
+#: larger of the two is refused ("outlier"): a freestream does not halve or double between
+#: two samples (a glitch of 300 m/s inside the 340 m/s bound gave a valid lift of 2e5 N,
+#: and in harmonic mode moved the window's mean speed, so k, for a whole window);
+#: SPEED_CONFIRM of them in a row are a real change: the estimator resynchronises on it
+SPEED_JUMP = 0.5
+SPEED_CONFIRM = 3
 #: stamps beyond +-MAX_STAMP_S (3,200 years) are garbage, refused ("bad_stamp")
 MAX_STAMP_S = 1e11
 MAX_STAMP_NS = round(MAX_STAMP_S * NS_PER_S)
@@ -251,6 +258,8 @@ class LoadEstimator:
         self._baccel = tuple(b.accel.tolist())
         self._out_bound = b.outputs
         self._max_gap_ns = None if config.max_gap is None else round(config.max_gap * NS_PER_S)
+        # a new default speed is a change, not a speed outlier: no speed screen for the next
+        self._last_U: float | None = None
 
     # -- state ---------------------------------------------------------------------------
     def reset(self) -> None:
@@ -266,6 +275,8 @@ class LoadEstimator:
         self._intervals: collections.deque = collections.deque(maxlen=GAP_HISTORY)
         self._interval_sum = 0
         self._interval_max = 0                       # max(self._intervals), kept up to date
+        self._last_U = None                          # the last accepted sample's speed
+        self._speed_jumps = 0                        # speed outliers in a row
 
     def _resync(self) -> None:
         """Reset the strategy and the timeline; RESYNC until the next valid estimate."""
@@ -364,6 +375,16 @@ class LoadEstimator:
     def _process(self, stamp, q, U, rates, accels) -> LoadEstimate:
         """One sample on the current timeline: step the strategy, then commit the stamp."""
         cfg = self._config
+        lu = self._last_U
+        if lu is not None and abs(U - lu) > SPEED_JUMP * max(U, lu) \
+                and max(U, lu) >= cfg.min_speed:     # (both below min_speed: no flow anyway)
+            self._speed_jumps += 1
+            if self._speed_jumps < SPEED_CONFIRM:
+                raise RejectedSample("outlier", f"freestream speed {U:g} m/s jumps from "
+                                     f"{lu:g} m/s at t={stamp * 1e-9:.6f}")
+            self._resync()                           # a real change of the speed: start again
+            return self._process(stamp, q, U, rates, accels)
+        self._speed_jumps = 0
         t0 = stamp if self._t0_ns is None else self._t0_ns
         t = (stamp - t0) * 1e-9                      # float only relative to the first sample
         iv = self._intervals
@@ -406,6 +427,7 @@ class LoadEstimator:
             elif dropped == self._interval_max:
                 self._interval_max = max(iv)
         self._last_ns = stamp
+        self._last_U = U
         if slow:
             status |= _SPEED_TOO_LOW
         if status & _RESYNC:                         # the strategy found its state corrupted
