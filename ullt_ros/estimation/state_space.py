@@ -374,6 +374,7 @@ class StateSpaceStepper:
         bad = False
         if complete:
             rng = None
+            ny = self._ny
             for m in range(3):
                 if rates is None or rates[m] != rates[m]:
                     col = m                          # rate and acceleration from positions
@@ -383,12 +384,14 @@ class StateSpaceStepper:
                     continue
                 e = abs(miss[col])
                 fl = self._cfloor[m] if col < 3 else self._cfloor[3 + m] / ts
-                if e > CONSISTENCY_TOL * fl:         # (the range is needed only then)
-                    if rng is None:
-                        rng = (Yn.max(axis=0) - Yn.min(axis=0)).tolist()
-                    if not e <= CONSISTENCY_TOL * max(rng[col], fl):     # (NaN: bad)
-                        bad = True
-                        break
+                y1 = ny[-1][col]
+                if e <= CONSISTENCY_TOL * max(abs(y1 - ny[-2][col]), abs(y1 - ny[0][col]), fl):
+                    continue                         # (within a lower bound of the range)
+                if rng is None:
+                    rng = (Yn.max(axis=0) - Yn.min(axis=0)).tolist()
+                if not e <= CONSISTENCY_TOL * max(rng[col], fl):         # (NaN: bad)
+                    bad = True
+                    break
         return rate, acc, complete, bad
 
     def _weights(self, nt):
