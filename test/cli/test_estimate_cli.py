@@ -233,3 +233,52 @@ def test_missing_file(tmp_path):
     assert "Traceback" not in r.stderr
     assert str(missing) in r.stderr and "No such file" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_spaced_header_and_byte_order_mark_read_the_columns(tmp_path):
+    """ "t, heave, pitch" (spaces after the commas) and a UTF-8 byte-order mark (a
+    spreadsheet's "CSV UTF-8"): the same loads as the plain file (before: the motion columns
+    were " heave", " pitch", read as missing, so every load was 0 and valid; the BOM gave
+    "no header row with a 't' column")."""
+    rows = kinematics(n_cycles=3)
+    plain = tmp_path / "plain.csv"
+    write_csv(plain, rows)
+    text = plain.read_text()
+    spaced = tmp_path / "spaced.csv"
+    spaced.write_text(text.replace(",", ", "))
+    bom = tmp_path / "bom.csv"
+    bom.write_bytes(b"\xef\xbb\xbf" + text.encode())
+    outs = {}
+    for f in (plain, spaced, bom):
+        r = run(f, "-o", tmp_path / f"out_{f.stem}.csv")
+        assert r.returncode == 0 and "warning" not in r.stderr, r.stderr
+        outs[f.stem] = read_output(tmp_path / f"out_{f.stem}.csv")
+    _, header, plain_rows = outs["plain"]
+    for name in ("spaced", "bom"):
+        assert outs[name][1] == header
+        assert np.array_equal(np.array(outs[name][2]), np.array(plain_rows), equal_nan=True)
+    cl = np.array(plain_rows)[:, header.index("CL")]
+    assert np.nanmax(np.abs(cl)) > 0.01                         # not all zeros
+
+
+def test_unknown_column_is_named(tmp_path):
+    """A misspelt motion column ("pich") reads as zero pitch: a warning names it."""
+    f = tmp_path / "typo.csv"
+    f.write_text("t,heave,pich\n0.0,0.0,0.01\n0.01,0.0,0.01\n")
+    r = run(f, "-o", tmp_path / "o.csv")
+    assert r.returncode == 0
+    assert "ignoring unknown column(s) 'pich'" in r.stderr and "pitch" in r.stderr
+
+
+@pytest.mark.parametrize("what", ["folder", "binary"])
+def test_unreadable_input_one_line_exit_2(tmp_path, what):
+    if what == "folder":
+        f = tmp_path / "a_folder"
+        f.mkdir()
+    else:
+        f = tmp_path / "bin.csv"
+        f.write_bytes(b"t,heave\n\xff\xfe\x00\x01\n")
+    r = run(f, "-o", tmp_path / "o.csv")
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("ullt_estimate: error:") and str(f) in lines[0]

@@ -287,6 +287,44 @@ def test_joint_states_topic_option(js_bag, capsys, tmp_path):
     assert s["cycles"] and (tmp_path / "o" / "loads_bag" / "metadata.yaml").is_file()
 
 
+
+@pytest.mark.parametrize("opt,topic", [("--topic", "/wrong"), ("--joint-states-topic", "/nope"),
+                                       ("--topic", "/js")])
+def test_a_topic_not_in_the_bag_is_an_error(js_bag, capsys, tmp_path, opt, topic):
+    """A --topic (or --joint-states-topic) with no messages of its type: one error naming
+    the topics there, exit 2 (before: --topic /wrong silently replayed the JointState
+    topic, and --joint-states-topic /nope gave 0 samples with exit 0)."""
+    code, out, err = _main([js_bag, opt, topic, "--no-rrd", "--no-bag", "-o", tmp_path / "o"],
+                           capsys)
+    assert code == 2, (out, err)
+    assert f"{opt} {topic}: no " in err and ("/wk" in err or "/js" in err), err
+
+
+def test_an_empty_time_window_is_an_error(js_bag, capsys, tmp_path):
+    code, _, err = _main([js_bag, "--start", 5, "--end", 2, "-o", tmp_path / "o"], capsys)
+    assert code == 2 and "--start 5 is after --end 2" in err, err
+    code, _, err = _main([js_bag, "--topic", "/wk", "--start", 100, "--no-rrd", "--no-bag",
+                          "--no-figures", "-o", tmp_path / "o2"], capsys)
+    assert code == 1 and "no sample was used" in err, err
+
+
+def test_no_outputs_at_all_still_writes_the_summary(js_bag, capsys, tmp_path):
+    """--no-bag --no-rrd --no-figures into a folder that does not exist yet (before: a
+    FileNotFoundError traceback at summary.json)."""
+    out_dir = tmp_path / "new" / "folder"
+    code, out, err = _main([js_bag, "--topic", "/wk", "--no-bag", "--no-rrd", "--no-figures",
+                            "-o", out_dir], capsys)
+    assert code == 0, err
+    assert json.loads((out_dir / "summary.json").read_text())["samples"] == 5 * RATE
+
+
+@pytest.mark.parametrize("text", ["- a\n- b\n", "loads_node:\n  ros__parameters: 5\n"])
+def test_a_parameter_file_that_is_not_a_mapping_is_an_error(js_bag, capsys, tmp_path, text):
+    f = tmp_path / "p.yaml"
+    f.write_text(text)
+    code, _, err = _main([js_bag, "--params-file", f, "-o", tmp_path / "o"], capsys)
+    assert code == 2 and "parameter file" in err and "mapping" in err, err
+
 # ------------------------------------------------------------------------------------------
 # bad input: the CLI as a process
 # ------------------------------------------------------------------------------------------

@@ -3,7 +3,9 @@
 
 Input CSV (header row): ``t`` [s], ``heave`` [m], ``pitch`` [rad], ``flap`` [rad], optional
 ``U`` [m/s] and optional ``heave_rate``, ``pitch_rate``, ``flap_rate``, ``heave_accel``,
-``pitch_accel``, ``flap_accel``. A missing motion column means zero. Output: one row per input
+``pitch_accel``, ``flap_accel`` (names stripped of spaces; UTF-8, with or without a byte-order
+mark). A missing motion column means zero; an unknown column is named in a warning (a misspelt
+one would otherwise read as zero). Output: one row per input
 sample, ``t, CL, CM, lift, moment, lev_warning``, then ``cl_i, cm_i, lesp_i`` per station i,
 then ``status`` (0 = valid; bits of ``estimator.Status``), under a ``#`` comment header.
 Malformed or rejected rows are reported on stderr with their line number and skipped.
@@ -21,6 +23,7 @@ from ullt_ros.cli.solve import _Parser, _positive, add_wing_options, wing_from_a
 MOTION_COLUMNS = ("heave", "pitch", "flap")
 RATE_COLUMNS = ("heave_rate", "pitch_rate", "flap_rate")
 ACCEL_COLUMNS = ("heave_accel", "pitch_accel", "flap_accel")
+KNOWN_COLUMNS = frozenset(("t", "U") + MOTION_COLUMNS + RATE_COLUMNS + ACCEL_COLUMNS)
 
 
 def build_parser():
@@ -69,11 +72,20 @@ def run(args, out, err) -> tuple[int, int]:
                           n_stations=args.stations, mode=args.mode, n_terms=args.terms)
     est = LoadEstimator(cfg)
     st = est.table.stations
-    with open(args.csv, newline="") as f:
-        reader = csv.DictReader(f)
+    # (utf-8-sig: a spreadsheet's "CSV UTF-8" starts with a byte-order mark; skipinitialspace
+    # and strip: "t, heave" names the column "heave", not " heave", which would read as zeros)
+    with open(args.csv, newline="", encoding="utf-8-sig") as f:
+        reader = csv.DictReader(f, skipinitialspace=True)
+        if reader.fieldnames is not None:
+            reader.fieldnames = [name.strip() for name in reader.fieldnames]
         if reader.fieldnames is None or "t" not in reader.fieldnames:
             raise SystemExit(f"ullt_estimate: error: {args.csv}: no header row with a 't' column")
         cols = set(reader.fieldnames)
+        unknown = sorted(cols - KNOWN_COLUMNS)
+        if unknown:                      # a misspelt motion column would silently read as 0
+            err.write(f"ullt_estimate: warning: ignoring unknown column(s) "
+                      f"{', '.join(repr(c) for c in unknown)} (known: "
+                      f"{', '.join(sorted(KNOWN_COLUMNS))})\n")
         out.write(f"# ullt_estimate: {wing.planform} AR {wing.aspect_ratio:g}, "
                   f"cbar {args.chord:g} m, "
                   f"span {wing.span:g} m, rho {args.density:g} kg/m^3, mode {args.mode}, "
@@ -124,8 +136,8 @@ def main(argv=None) -> int:
         return 2
     try:
         written, skipped = run(args, out, sys.stderr)
-    except FileNotFoundError as exc:
-        print(f"ullt_estimate: error: {exc}", file=sys.stderr)
+    except (OSError, UnicodeDecodeError) as exc:     # missing, a folder, unreadable, binary
+        print(f"ullt_estimate: error: {args.csv}: {exc}", file=sys.stderr)
         return 2
     finally:
         if out is not sys.stdout:

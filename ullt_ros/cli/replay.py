@@ -50,12 +50,17 @@ def _params_from_file(path: str | None) -> dict:
     if not path:
         return values
     doc = yaml.safe_load(Path(path).read_text()) or {}
+    if not isinstance(doc, dict):
+        raise ValueError(f"{path}: not a ROS parameter file (a mapping of node names)")
     # the loads_node section (any namespace) or the wildcard one, as ros2 would apply them
     for node, body in doc.items():
         name = str(node).rsplit("/", 1)[-1]
         if name in ("loads_node", "**") and isinstance(body, dict) \
                 and "ros__parameters" in body:
-            for k, v in body["ros__parameters"].items():
+            params = body["ros__parameters"]
+            if not isinstance(params, dict):
+                raise ValueError(f"{path}: {node}: ros__parameters is not a mapping")
+            for k, v in params.items():
                 if k in values:
                     values[k] = v
     return values
@@ -340,8 +345,12 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
         values = _params_from_file(args.params_file)
-    except (OSError, yaml.YAMLError) as exc:
+    except (OSError, ValueError, yaml.YAMLError) as exc:
         print(f"ullt_replay: error: parameter file: {exc}", file=sys.stderr)
+        return 2
+    if args.start is not None and args.end is not None and args.start > args.end:
+        print(f"ullt_replay: error: --start {args.start:g} is after --end {args.end:g}",
+              file=sys.stderr)
         return 2
     if args.mode:
         values["estimator_mode"] = args.mode
@@ -367,7 +376,16 @@ def main(argv=None) -> int:
         return 2
     for prob in problems:
         print(f"ullt_replay: error: {prob}; analysing what was read", file=sys.stderr)
+    for topic, type_name, option in ((args.topic, KINEMATICS_TYPE, "--topic"),
+                                     (args.joint_states_topic, JOINT_STATE_TYPE,
+                                      "--joint-states-topic")):
+        there = sorted({r.topic for r in records if r.type_name == type_name})
+        if topic is not None and topic not in there:   # not silently the other input type
+            print(f"ullt_replay: error: {option} {topic}: no {type_name} messages on it "
+                  f"(its topics in the bag: {', '.join(there) or 'none'})", file=sys.stderr)
+            return 2
     out_dir = args.output_dir or (str(Path(args.bag)).rstrip("/") + "_replay")
+    os.makedirs(out_dir, exist_ok=True)            # (also with --no-bag --no-rrd --no-figures)
     t_start = time.perf_counter()
     res, est = replay(records, values, start=args.start, end=args.end,
                       kinematics_topic=args.topic, joint_states_topic=args.joint_states_topic,
@@ -400,6 +418,10 @@ def main(argv=None) -> int:
     if not records:
         print("ullt_replay: error: no WingKinematics or JointState messages read",
               file=sys.stderr)
+        return 1
+    if not s["samples"]:
+        print("ullt_replay: error: no sample was used (the time window, the topic, or every "
+              "sample rejected)", file=sys.stderr)
         return 1
     return 1 if problems else 0
 
