@@ -472,3 +472,27 @@ def test_sim_time_without_clock_records_one_clock(tmp_path):
     assert max(r.log_time_ns for r in recs) == 1_199_000_000
     info = yaml.safe_load((tmp_path / "b" / "metadata.yaml").read_text())
     assert info["rosbag2_bagfile_information"]["duration"]["nanoseconds"] == 1_199_000_000
+
+
+@pytest.mark.timeout(120)
+def test_input_qos_unknown_at_start_is_recorded_as_none(tmp_path):
+    """No publisher of the kinematics is known when the recording starts: the bag says so
+    (no offered QoS profile), where it used to record a made-up reliable depth-10 one."""
+    import rclpy
+    from ullt_ros.ros.loads_node import LoadsNode
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, args=["--ros-args", "-p", "record:=true",
+                                  "-p", f"record_path:={tmp_path / 'b'}",
+                                  "-r", "__ns:=/qos_unknown"])
+    node = LoadsNode(context=ctx)
+    try:
+        assert node.count_publishers(node.topics["kinematics"]) == 0
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+    info = yaml.safe_load((tmp_path / "b" / "metadata.yaml").read_text())
+    kin = [t for t in info["rosbag2_bagfile_information"]["topics_with_message_count"]
+           if t["topic_metadata"]["name"] == "/qos_unknown/loads_node/kinematics"]
+    assert len(kin) == 1
+    assert kin[0]["topic_metadata"]["offered_qos_profiles"] in ([], "", None), kin[0]
