@@ -4,6 +4,7 @@ The live run is ``support.live_recording.live_run`` (shared with the replay test
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import re
@@ -430,23 +431,34 @@ def test_rerunlog_off_and_bad_mode():
         RerunLog("save", path="")
 
 
+@contextlib.contextmanager
+def _node_in_this_process(*ros_args):
+    """A LoadsNode in this process, in its own rclpy context with ``ros_args``; destroyed (its
+    files finalized) and the context shut down on exit."""
+    import rclpy
+    from ullt_ros.ros.loads_node import LoadsNode
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, args=["--ros-args", *ros_args])
+    node = LoadsNode(context=ctx)
+    try:
+        yield node
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+
+
 @pytest.mark.timeout(120)
 def test_sim_time_without_clock_records_one_clock(tmp_path):
     """use_sim_time with no /clock: the samples' stamps are the log times, and so are the
     messages without a stamp (model, diagnostics): the newest sample stamp, 0 before any
     (before: the system time, so one bag held two clocks 57 years apart). A real node in
     this process, its bag read back."""
-    import rclpy
     from rclpy.serialization import serialize_message
     from ullt_msgs.msg import WingKinematics
     from ullt_ros.formats.bag_reader import read_bag
-    from ullt_ros.ros.loads_node import LoadsNode
 
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, args=["--ros-args", "-p", "use_sim_time:=true",
-                                  "-p", "record:=true", "-p", f"record_path:={tmp_path / 'b'}"])
-    node = LoadsNode(context=ctx)
-    try:
+    with _node_in_this_process("-p", "use_sim_time:=true", "-p", "record:=true",
+                               "-p", f"record_path:={tmp_path / 'b'}") as node:
         for i in range(200):                     # sim stamps from 1 s, 1 kHz
             m = WingKinematics()
             t = 1_000_000_000 + i * 1_000_000
@@ -459,9 +471,6 @@ def test_sim_time_without_clock_records_one_clock(tmp_path):
                 setattr(m, f, math.nan)
             node._on_kinematics(serialize_message(m))
         node._diag_tick()
-    finally:
-        node.destroy_node()
-        rclpy.shutdown(context=ctx)
     recs = read_bag(tmp_path / "b").records
     by = {}
     for r in recs:
@@ -478,19 +487,9 @@ def test_sim_time_without_clock_records_one_clock(tmp_path):
 def test_input_qos_unknown_at_start_is_recorded_as_none(tmp_path):
     """No publisher of the kinematics is known when the recording starts: the bag says so
     (no offered QoS profile), where it used to record a made-up reliable depth-10 one."""
-    import rclpy
-    from ullt_ros.ros.loads_node import LoadsNode
-
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, args=["--ros-args", "-p", "record:=true",
-                                  "-p", f"record_path:={tmp_path / 'b'}",
-                                  "-r", "__ns:=/qos_unknown"])
-    node = LoadsNode(context=ctx)
-    try:
+    with _node_in_this_process("-p", "record:=true", "-p", f"record_path:={tmp_path / 'b'}",
+                               "-r", "__ns:=/qos_unknown") as node:
         assert node.count_publishers(node.topics["kinematics"]) == 0
-    finally:
-        node.destroy_node()
-        rclpy.shutdown(context=ctx)
     info = yaml.safe_load((tmp_path / "b" / "metadata.yaml").read_text())
     kin = [t for t in info["rosbag2_bagfile_information"]["topics_with_message_count"]
            if t["topic_metadata"]["name"] == "/qos_unknown/loads_node/kinematics"]

@@ -36,7 +36,8 @@ from ullt_ros.estimation.bounds import Bounds
 from ullt_ros.estimation.harmonic import HarmonicTracker
 from ullt_ros.estimation.outputs import INVALID_BITS, Status
 from ullt_ros.estimation.sample import NS_PER_S, RejectedSample, Sample
-from ullt_ros.estimation.state_space import Resync, StateSpaceModel, StateSpaceStepper
+from ullt_ros.estimation.state_space import (SPIKE_CONFIRM, Resync, StateSpaceModel,
+                                             StateSpaceStepper)
 
 __all__ = ["Status", "EstimatorConfig", "LoadEstimate", "LoadEstimator", "ModelInfo",
            "RejectedSample", "Sample", "MODES"]
@@ -65,7 +66,7 @@ RATE_DROP_TOLERANCE = 0.25
 #: and in harmonic mode moved the window's mean speed, so k, for a whole window);
 #: SPEED_CONFIRM of them in a row are a real change: the estimator resynchronises on it
 SPEED_JUMP = 0.5
-SPEED_CONFIRM = 3
+SPEED_CONFIRM = SPIKE_CONFIRM        # (the positions' rule: that many in a row are real)
 #: stamps beyond +-MAX_STAMP_S (3,200 years) are garbage, refused ("bad_stamp")
 MAX_STAMP_S = 1e11
 MAX_STAMP_NS = round(MAX_STAMP_S * NS_PER_S)
@@ -376,14 +377,15 @@ class LoadEstimator:
         """One sample on the current timeline: step the strategy, then commit the stamp."""
         cfg = self._config
         lu = self._last_U
-        if lu is not None and abs(U - lu) > SPEED_JUMP * max(U, lu) \
-                and max(U, lu) >= cfg.min_speed:     # (both below min_speed: no flow anyway)
-            self._speed_jumps += 1
-            if self._speed_jumps < SPEED_CONFIRM:
-                raise RejectedSample("outlier", f"freestream speed {U:g} m/s jumps from "
-                                     f"{lu:g} m/s at t={stamp * 1e-9:.6f}")
-            self._resync()                           # a real change of the speed: start again
-            return self._process(stamp, q, U, rates, accels)
+        if lu is not None:
+            hi = U if U > lu else lu                 # (both below min_speed: no flow anyway)
+            if abs(U - lu) > SPEED_JUMP * hi and hi >= cfg.min_speed:
+                self._speed_jumps += 1
+                if self._speed_jumps < SPEED_CONFIRM:
+                    raise RejectedSample("outlier", f"freestream speed {U:g} m/s jumps from "
+                                         f"{lu:g} m/s at t={stamp * 1e-9:.6f}")
+                self._resync()                       # a real change of the speed: start again
+                return self._process(stamp, q, U, rates, accels)
         self._speed_jumps = 0
         t0 = stamp if self._t0_ns is None else self._t0_ns
         t = (stamp - t0) * 1e-9                      # float only relative to the first sample
