@@ -22,8 +22,8 @@ from rclpy.serialization import serialize_message
 from ullt_msgs.msg import WingKinematics, WingLoads
 
 from ullt_ros.estimation.source import RELEASE_AFTER
-from ullt_ros.ros.testing import diag_values, ns_to_stamp, probe_node, stamp_ns, \
-    start_loads_node
+from ullt_ros.ros.testing import diag_values, latest_diagnostics, ns_to_stamp, probe_node, \
+    stamp_ns, start_loads_node
 
 CHORD, K, U, H0 = 0.1, 0.4, 1.0, 0.05
 OMEGA = 2 * U * K / CHORD
@@ -149,10 +149,8 @@ def test_a_stalled_node_keeps_its_source(ros):
                             "-p", "diagnostics_period:=0.5", "-p", "estimator_mode:=state_space",
                             depth=10000)
     answers: dict = {}
-    diag: list = []
     try:
-        node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diag.append(d) if (
-            d := diag_values(m, name)) is not None else None, RELIABLE)
+        last = latest_diagnostics(node, name, RELIABLE)
         assert proc.wait_log("ready:", 60), proc.log()[-3000:]
         node.create_subscription(WingLoads, f"/{name}/loads", lambda m: answers.setdefault(
             stamp_ns(m.header.stamp), m), RELIABLE)
@@ -181,12 +179,14 @@ def test_a_stalled_node_keeps_its_source(ros):
                 proc.send_signal(signal.SIGCONT)
             due = start + (i + 1) * DT
             node.until(lambda due=due: time.monotonic() >= due, 1.0)
-        assert node.until(lambda: a_stamps[-1] in answers, 60), proc.log()[-3000:]
-        node.until(lambda: len(diag) > 2 and diag[-1]["source_frame_id"], 5)
+        # (the node sheds load while it works off the stall's backlog: the very last sample
+        # may be one it skips, recorded and not answered; the last of its tail is not)
+        assert node.until(lambda: any(s in answers for s in a_stamps[-20:]), 60), \
+            proc.log()[-3000:]
+        node.until(lambda: last.get("source_frame_id"), 5)
     finally:
         proc.send_signal(signal.SIGCONT)
         proc.stop()
-    last = diag[-1]
     assert not any(s in answers for s in b_stamps), "the other source's samples were used"
     assert last["source_frame_id"] == "wing", last
     assert int(last["rejected_other_source"]) >= 0.5 * (n - lead), last   # B was there
