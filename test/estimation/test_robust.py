@@ -883,3 +883,31 @@ def test_state_space_real_step_below_the_outlier_threshold_is_kept():
     assert not any(isinstance(e, RejectedSample) for e in out)
     assert not any(e.status & Status.RESYNC for e in out)
     assert all(e.valid for e in out[I_FAULT + 2 * ss.DERIV_NODES:])
+
+
+@pytest.mark.parametrize("give", ["none", "vel", "both"])
+def test_state_space_samples_after_dropped_ones_are_not_outliers(give):
+    """One to three samples dropped (the gap stays below the gap limit) at any phase of the
+    cycle: the next good sample is accepted. The linear extrapolation that tests it misses a
+    smooth motion by |q''| d (d + h) / 2 over the gap d, which near an extreme of the motion
+    exceeds twice the nodes' range (before: refused as an "outlier", the CI case of a
+    best-effort stream under load). Every valid estimate after the gap is within 5 % of the
+    clean run's C_L peak, and all are valid for gaps of 1 or 2 (after 3, the derivative
+    nodes' consistency test may flag a few IMPLAUSIBLE: conservative, not false). A 10x heave
+    glitch after the same gap is still refused."""
+    clean, peak = clean_run("state_space", give), clean_peaks("state_space", give)["CL"]
+    for drop in (1, 2, 3):
+        for start in range(I_FAULT, I_FAULT + SPC):
+            times = clean_times(start + drop + 4)
+            kept = times[:start] + times[start + drop:]
+            out = feed(make("state_space"), [sample(t, give) for t in kept])
+            bad = [e for e in out if isinstance(e, RejectedSample)]
+            assert not bad, (drop, start, bad)
+            for i, e in enumerate(out[start:]):
+                assert e.valid or drop == 3, (drop, start, i)
+                assert not e.valid or abs(e.CL - clean[start + drop + i].CL) < 0.05 * peak
+            glitch = [sample(t, give) for t in kept[:start]]
+            glitch.append(sample(kept[start], give, heave=10 * H0))
+            out = feed(make("state_space"), glitch)
+            assert isinstance(out[-1], RejectedSample) and out[-1].reason == "outlier", \
+                (drop, start)

@@ -80,9 +80,13 @@ CONSISTENCY_TOL = 0.01
 #: rounding noise is not an inconsistency)
 CONSISTENCY_FLOOR = 1e-6
 #: outlier test: a sample farther than SPIKE_FACTOR x max(range of the derivative nodes,
-#: SPIKE_FLOOR x the plausibility bound) from the linear extrapolation of the last two nodes,
-#: in any mode, is rejected (a 10x glitch is > 4.5x the motion's range away; the extrapolation
-#: error of a smooth motion sampled 33 times a cycle is 0.02 of its amplitude)
+#: SPIKE_FLOOR x the plausibility bound, the curvature allowance) from the linear extrapolation
+#: of the last two nodes, in any mode, is rejected (a 10x glitch is > 4.5x the motion's range
+#: away; the extrapolation error of a smooth motion sampled 33 times a cycle is 0.02 of its
+#: amplitude). The curvature allowance is the linear extrapolation's own error, |q''| d (d + h)
+#: / 2 over a distance d beyond nodes h apart, with |q''| the largest of the nodes' second
+#: differences: it grows with the square of a gap of dropped samples, which the range does not
+#: (before, 3 samples dropped near a motion's extreme made the next good one an "outlier")
 SPIKE_FACTOR = 2.0
 #: ... with this floor (fraction of the plausibility bound): small steps are never outliers
 SPIKE_FLOOR = 0.05
@@ -300,9 +304,11 @@ class StateSpaceStepper:
 
     def _outlier_test(self, t, q) -> None:
         """Raise ``RejectedSample("outlier")`` if q is farther from the linear extrapolation of
-        the last two nodes than ``SPIKE_FACTOR`` times the larger of the nodes' range and
-        ``SPIKE_FLOOR`` of the plausibility bound, in any mode; the ``SPIKE_CONFIRM``-th
-        outlier in a row is a real jump of the motion: raise ``Resync`` (nothing changed).
+        the last two nodes than ``SPIKE_FACTOR`` times the largest of the nodes' range,
+        ``SPIKE_FLOOR`` of the plausibility bound and the extrapolation's curvature allowance
+        (which grows with the square of a gap of dropped samples), in any mode; the
+        ``SPIKE_CONFIRM``-th outlier in a row is a real jump of the motion: raise ``Resync``
+        (nothing changed).
 
         Linear, not the estimated derivatives: after an accepted step the extrapolation
         overshoots by the step at most, which the range (holding the step) covers, so a
@@ -316,9 +322,10 @@ class StateSpaceStepper:
         fl = self._floor
         for m in range(3):
             e = abs(q[m] - y1[m] - f * (y1[m] - y0[m]))
-            if e > SPIKE_FACTOR * fl[m]:             # (the range is needed only then)
-                col = [y[m] for y in ny]
-                if e > SPIKE_FACTOR * (max(col) - min(col)):
+            if e > SPIKE_FACTOR * fl[m]:             # (the range is needed only then,
+                col = [y[m] for y in ny]             # and the curvature only after that)
+                if (e > SPIKE_FACTOR * (max(col) - min(col))
+                        and e > SPIKE_FACTOR * _curvature_allowance(nt, col, t)):
                     break
         else:
             self._outliers = 0
@@ -539,6 +546,20 @@ def hermite_moments(b):
 
 _WARMING_UP = int(Status.WARMING_UP)                 # (ints: no enum arithmetic per sample)
 _IMPLAUSIBLE = int(Status.IMPLAUSIBLE)
+
+
+def _curvature_allowance(nt, col, t) -> float:
+    """The error bound |q''| d (d + h) / 2 of the linear extrapolation from the last two nodes
+    (h apart) to t (d beyond the last), with |q''| the largest second divided difference (x 2)
+    of the nodes (times nt, values col)."""
+    c = 0.0
+    for i in range(len(nt) - 2):
+        ta, tb, tc = nt[i], nt[i + 1], nt[i + 2]
+        s1 = (col[i + 1] - col[i]) / (tb - ta)
+        s2 = (col[i + 2] - col[i + 1]) / (tc - tb)
+        c = max(c, 2.0 * abs(s2 - s1) / (tc - ta))
+    d = t - nt[-1]
+    return 0.5 * c * d * (d + nt[-1] - nt[-2])
 
 
 def _has_nan(v) -> bool:
