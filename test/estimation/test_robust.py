@@ -911,3 +911,71 @@ def test_state_space_samples_after_dropped_ones_are_not_outliers(give):
             out = feed(make("state_space"), glitch)
             assert isinstance(out[-1], RejectedSample) and out[-1].reason == "outlier", \
                 (drop, start)
+
+
+def given_rates_run(spc, give, n_cycles, over=None, motion=None, noise=0.0):
+    """State space over n_cycles of the clean motion (or motion(t) -> (q, rates)) sampled spc
+    times a cycle with its rates (and accelerations: give "both") given; over: {index: field
+    changes}; noise: Gaussian position noise, that fraction of each amplitude (seeded)."""
+    rng = np.random.default_rng(7)
+    dt, est, out = PERIOD / spc, make("state_space"), []
+    for i in range(n_cycles * spc):
+        t = i * dt
+        if motion is None:
+            q, r, a = kin(t, give)
+        else:
+            q, r = motion(t)
+            a = (0.0, 0.0, 0.0) if give == "both" else None
+        kw = dict(heave=q[0] + noise * H0 * rng.standard_normal(),
+                  pitch=q[1] + noise * A0 * rng.standard_normal(), flap=q[2],
+                  rates=r, accels=a)
+        kw.update((over or {}).get(i, {}))
+        try:
+            out.append(est.push(Sample(round(t * 1e9), **kw)))
+        except RejectedSample as exc:
+            out.append(exc)
+    return out
+
+
+@pytest.mark.parametrize("spc", [33, 1000])
+@pytest.mark.parametrize("give", ["vel", "both"])
+@pytest.mark.parametrize("field,size", [("pitch", 0.5), ("pitch", -1.4), ("heave", 0.5)])
+def test_state_space_position_glitch_with_given_rates_is_refused(spc, give, field, size):
+    """A position glitch too small for the linear outlier test, with the rates (and
+    accelerations) given and clean: the positions miss the Hermite integral of the rates
+    from the last sample, so the glitch is refused ("outlier") and the run goes on as if it
+    had been dropped. Before: accepted and valid, C_L up to 49 % (33 a cycle) and 110 %
+    (1000 a cycle) of the peak off."""
+    n_cycles = 10 if spc == 33 else 3
+    i = (n_cycles - 1) * spc - spc // 2
+    amp = A0 if field == "pitch" else H0
+    q = kin(i * PERIOD / spc)[0]
+    bad = {i: {field: (q[1] if field == "pitch" else q[0]) + size * amp}}
+    out = given_rates_run(spc, give, n_cycles, over=bad)
+    assert isinstance(out[i], RejectedSample) and out[i].reason == "outlier"
+    clean = given_rates_run(spc, give, n_cycles)
+    peak = max(abs(e.CL) for e in clean[-spc:])
+    assert all(e.valid for e in out[i + 1:])
+    assert max(abs(a.CL - b.CL) for a, b in zip(out[i + 1:], clean[i + 1:])) < 0.01 * peak
+
+
+@pytest.mark.parametrize("spc", [12, 33, 100, 1000])
+@pytest.mark.parametrize("give", ["vel", "both"])
+def test_state_space_given_rates_check_keeps_kinks_and_noise(spc, give):
+    """The check of the positions against the given rates refuses nothing that is a real
+    motion: a triangle wave (rate reversals within a sample: the trapezoid misses by up to
+    4/3 of a sample step, covered by STEP_TOL; with STEP_TOL 0 this fails at 33 and 100 a
+    cycle), and a sinusoid with 0.1 % position noise (covered by the residuals' running mean;
+    without it, half the samples at 1000 a cycle were refused)."""
+    def triangle(t, amp, lag):
+        x = (t / PERIOD + lag) % 1.0
+        return (amp * (4 * x - 1), 4 * amp / PERIOD) if x < 0.5 else \
+            (amp * (3 - 4 * x), -4 * amp / PERIOD)
+
+    def motion(t):
+        (h, hr), (p, pr) = triangle(t + 0.37 * PERIOD / spc, H0, 0.0), triangle(t, A0, 0.3)
+        return (h, p, 0.0), (hr, pr, 0.0)
+    n_cycles = 8 if spc < 1000 else 3
+    for out in (given_rates_run(spc, give, n_cycles, motion=motion),
+                given_rates_run(spc, give, n_cycles, noise=1e-3)):
+        assert not [e for e in out if isinstance(e, RejectedSample)]

@@ -20,7 +20,8 @@ the wing is taken to be at rest before the first sample; if it was not (it moves
 samples), the estimates are WARMING_UP until the start-up transient's residue-weighted bound
 has decayed to 1 %. Estimated derivatives are trusted only from nodes that look like a smooth
 motion (the quartic through the older nodes lands near the newest; else IMPLAUSIBLE for a
-window). Samples that jump away from the recent motion are refused as outliers;
+window). Samples that jump away from the recent motion, or whose positions do not integrate
+the given rates, are refused as outliers;
 non-finite or implausible lag states reset the stepper. Theory: docs/estimation.md §3, §5.3.
 """
 from __future__ import annotations
@@ -90,6 +91,21 @@ CONSISTENCY_FLOOR = 1e-6
 SPIKE_FACTOR = 2.0
 #: ... with this floor (fraction of the plausibility bound): small steps are never outliers
 SPIKE_FLOOR = 0.05
+#: given rates: a sample whose positions miss the Hermite integral of the given rates from the
+#: last sample by more than this fraction of the motion's running range is an outlier too
+RATES_TOL = 0.01
+#: ... the running range's bounds relax toward the motion with this time constant (reduced
+#: time s = 2 U t / cbar; one cycle is 2 pi / k)
+ENV_DECAY = 100.0
+#: ... or than this many sample steps at the given rates, h max(|r0|, |r1|): a kink of the
+#: motion (a triangle wave's reversal) misses by at most 4/3 of that, and a sinusoid sampled
+#: n times a cycle by (2 pi / n)^2 / 12 of it
+STEP_TOL = 1.5
+#: ... or than this many times the running mean of the residuals (a noisy stream's own level),
+#: the mean over the last RES_MEMORY accepted samples; the test starts after RES_WARM of them
+RES_FACTOR = 10.0
+RES_MEMORY = 32
+RES_WARM = 12
 #: that many outliers in a row are a real jump of the motion: resynchronise on it
 SPIKE_CONFIRM = 3
 #: start-up: estimates are WARMING_UP until the residue-weighted bound of the transient left by
@@ -230,6 +246,11 @@ class StateSpaceStepper:
         self._acc = (0.0, 0.0, 0.0)
         self._complete = False                       # the last sample's derivatives were
         self._outliers = 0                           # consecutive outliers
+        self._env_lo: list[float] = []               # running range of q (rates given)
+        self._env_hi: list[float] = []
+        self._t_env = 0.0
+        self._res_mean = [0.0, 0.0, 0.0]             # running mean of the Hermite residuals
+        self._n_res = 0
         self._suspect = 0                            # IMPLAUSIBLE for that many samples more
         self._s = 0.0                                # reduced time since the first sample
         self._start: bool | None = None              # None: not classified; True: from rest
@@ -252,7 +273,7 @@ class StateSpaceStepper:
     def step(self, t, q, U, rates, accels, dt_ref=0.0) -> tuple[np.ndarray | None, int]:
         status = 0
         if self._prev is not None and self._complete:
-            self._outlier_test(t, q)
+            self._outlier_test(t, q, rates, accels)
         ts = self.cbar / (2.0 * U)                   # d/ds = ts d/dt, s = 2 U t / cbar
         self._push_node(t, q, rates, max(CLUSTER_FRACTION * dt_ref, CLUSTER_DS * ts))
         r, acc = rates, accels
@@ -269,6 +290,8 @@ class StateSpaceStepper:
                 self._suspect -= 1
                 status |= _IMPLAUSIBLE
         self._complete = complete
+        if rates is not None:                        # the motion's range, for _rates_disagree
+            self._envelope(t, q, ts)
         self.rates = r                               # du/dt, for the power
         self._acc = acc
         r = (r[0] * ts, r[1] * ts, r[2] * ts)          # u' = du/ds
@@ -302,7 +325,7 @@ class StateSpaceStepper:
             status |= _IMPLAUSIBLE                   # estimated derivative beyond its bound
         return out, status
 
-    def _outlier_test(self, t, q) -> None:
+    def _outlier_test(self, t, q, rates=None, accels=None) -> None:
         """Raise ``RejectedSample("outlier")`` if q is farther from the linear extrapolation of
         the last two nodes than ``SPIKE_FACTOR`` times the largest of the nodes' range,
         ``SPIKE_FLOOR`` of the plausibility bound and the extrapolation's curvature allowance
@@ -328,13 +351,45 @@ class StateSpaceStepper:
                         and e > SPIKE_FACTOR * _curvature_allowance(nt, col, t)):
                     break
         else:
-            self._outliers = 0
-            return
+            if rates is None or not self._rates_disagree(t, q, rates, accels):
+                self._outliers = 0
+                return
         self._outliers += 1
         if self._outliers >= SPIKE_CONFIRM:
             raise Resync(f"{self._outliers} outliers in a row at t={t:.6f} s (relative)")
         raise RejectedSample("outlier", f"kinematics {tuple(q)!r} jump away from the recent "
                              f"motion at t={t:.6f} s (relative)")
+
+    def _rates_disagree(self, t, q, rates, accels) -> bool:
+        """A channel whose rate is given misses the Hermite integral of the rates (and
+        accelerations; where not given, the trapezoidal one of the rates) from the last sample
+        by more than ``RATES_TOL`` of the motion's range (``_env``)."""
+        t0, q0, _ = self._prev
+        h = t - t0
+        r0, a0 = self.rates, self._acc
+        lo, hi = self._env_lo, self._env_hi
+        mean, n = self._res_mean, self._n_res
+        res = [0.0, 0.0, 0.0]
+        for m in range(3):
+            r1 = rates[m]
+            if r1 != r1:
+                continue                             # (NaN: estimated)
+            a1 = math.nan if accels is None else accels[m]
+            if a1 != a1:                             # trapezoid on the rates
+                a1 = 2.0 * (r1 - r0[m]) / h - a0[m]
+            e = abs(q[m] - q0[m] - 0.5 * h * (r0[m] + r1) - h * h * (a0[m] - a1) / 12.0)
+            res[m] = e
+            if not e <= max(RATES_TOL * (hi[m] - lo[m]), RES_FACTOR * mean[m],
+                            STEP_TOL * h * max(abs(r0[m]), abs(r1)),
+                            self._cfloor[m]):         # (NaN: disagree)
+                if n >= RES_WARM:
+                    return True
+        # (accepted: the residuals' running mean, their typical size with this stream's noise)
+        self._n_res = n + 1
+        w = 1.0 / min(n + 1, RES_MEMORY)
+        for m in range(3):
+            mean[m] += w * (res[m] - mean[m])
+        return False
 
     def _push_node(self, t, q, rates, merge) -> None:
         if rates is None:
@@ -435,6 +490,22 @@ class StateSpaceStepper:
             if R[-1] > 1e-12:
                 W[2] = R / R[-1]
         return W
+
+    def _envelope(self, t, q, ts) -> None:
+        """Running range of q per channel, each bound relaxing toward q with the time constant
+        ``ENV_DECAY`` (reduced time): a motion that stops is forgotten over a few cycles."""
+        lo, hi = self._env_lo, self._env_hi
+        if not lo:
+            lo.extend(q)
+            hi.extend(q)
+            self._t_env = t
+            return
+        w = min(1.0, (t - self._t_env) / (ts * ENV_DECAY))
+        self._t_env = t
+        for m in range(3):
+            x = q[m]
+            lo[m] = x if x < lo[m] else lo[m] + w * (x - lo[m])
+            hi[m] = x if x > hi[m] else hi[m] + w * (x - hi[m])
 
     def _startup(self, q, r, a, ds, complete) -> int:
         """WARMING_UP until the start-up transient is below ``STARTUP_DECAY`` (see
