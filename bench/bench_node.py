@@ -200,8 +200,8 @@ def in_process_profile(n: int = 3000) -> dict:
     """µs per sample of decode (CDR -> Sample), estimate and encode, in this process, on the
     samples the sim sends (paper wing, heave at k 0.4, U 1 m/s, 1 kHz)."""
     from rclpy.serialization import serialize_message
-    from ullt_msgs.msg import WingKinematics
     from ullt_ros.estimation.estimator import LoadEstimator
+    from ullt_ros.ros.kinematics_sim import kinematics_msg
     from ullt_ros.formats.messages import kinematics_sample_cdr, loads_bytes
     from ullt_ros.pipeline import wing_wrench
     from ullt_ros.ros import params as P
@@ -212,14 +212,11 @@ def in_process_profile(n: int = 3000) -> dict:
     w = 0.4 * 2 * 1.0 / 0.1
     datas = []
     for i in range(n):
-        m = WingKinematics()
         ns = 1_700_000_000 * 10**9 + i * 1_000_000
-        m.header.stamp.sec, m.header.stamp.nanosec = divmod(ns, 10**9)
-        m.header.frame_id = "wing"
-        m.freestream_speed, m.heave = 1.0, 0.05 * math.cos(w * i * 1e-3)
-        m.heave_rate = -0.05 * w * math.sin(w * i * 1e-3)
-        m.heave_accel = -0.05 * w * w * math.cos(w * i * 1e-3)
-        m.pitch_pivot = math.nan
+        th = w * i * 1e-3
+        m = kinematics_msg(ns, (0.05 * math.cos(th), 0.0, 0.0),
+                           (-0.05 * w * math.sin(th), 0.0, 0.0),
+                           (-0.05 * w * w * math.cos(th), 0.0, 0.0), speed=1.0)
         datas.append(serialize_message(m))
     t = {"decode": 0, "estimate": 0, "encode": 0}
     for d in datas:

@@ -24,7 +24,6 @@ Run: .venv/bin/python bench/bench_replay.py [--samples 60000] [--seconds 5] [--n
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import random
 import signal
@@ -49,28 +48,20 @@ RUNS = [(1000.0, "off"), (1000.0, "bag+rrd"), (1000.0, "bag"), (1000.0, "rrd"),
 # (a) replay
 # ------------------------------------------------------------------------------------------
 def build_bag(path: Path, n: int, rate: float = 1000.0) -> float:
-    from builtin_interfaces.msg import Time
     from rclpy.serialization import serialize_message
-    from ullt_msgs.msg import WingKinematics
     from ullt_ros.core.kinematics import Kinematics, reduced_to_hz
     from ullt_ros.formats.recording import BagWriter
+    from ullt_ros.ros.kinematics_sim import kinematics_msg
 
     t_start = time.perf_counter()
     kin = Kinematics.sinusoid(reduced_to_hz(K, SPEED, CHORD), heave=H0_STAR * CHORD)
     w = BagWriter(str(path))
     w.add_topic("/loads_node/kinematics", "ullt_msgs/msg/WingKinematics")
     t0 = 1_700_000_000 * 10**9
-    m = WingKinematics()
-    m.header.frame_id = "wing"
-    m.freestream_speed = SPEED
-    m.pitch_pivot = math.nan
     for i in range(n):
         ns = t0 + int(round(i * 1e9 / rate))
         q, qd, qdd = kin.sample(i / rate)
-        m.header.stamp = Time(sec=ns // 10**9, nanosec=ns % 10**9)
-        m.heave, m.pitch, m.flap = q
-        m.heave_rate, m.pitch_rate, m.flap_rate = qd
-        m.heave_accel, m.pitch_accel, m.flap_accel = qdd
+        m = kinematics_msg(ns, q, qd, qdd, speed=SPEED)
         w.write("/loads_node/kinematics", serialize_message(m), ns)
     w.close(timeout=120)
     if not w.ok:

@@ -21,6 +21,7 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from ullt_msgs.msg import WingKinematics, WingLoads
 
+from ullt_ros.ros.kinematics_sim import kinematics_msg
 from ullt_ros.ros.testing import (ns_to_stamp, probe_node, reliable, stamp_ns,
                                   start_loads_node)
 
@@ -36,18 +37,14 @@ FIELDS = ("lift_coefficient", "moment_coefficient", "thrust_coefficient", "power
 
 def _kin(stamp: int, t: float, *, heave=None, pitch=0.0, speed=math.nan, rates=None,
          nanosec=None, frame="wing") -> bytes:
-    m = WingKinematics()
-    m.header.stamp = ns_to_stamp(stamp)
+    h = H0 * math.cos(OMEGA * t) if heave is None else heave
+    accels = None
+    if rates is None:
+        rates = (-H0 * OMEGA * math.sin(OMEGA * t), 0.0, 0.0)
+        accels = (-H0 * OMEGA ** 2 * math.cos(OMEGA * t), 0.0, 0.0)
+    m = kinematics_msg(stamp, (h, pitch, 0.0), rates, accels, frame_id=frame, speed=speed)
     if nanosec is not None:
         m.header.stamp.nanosec = nanosec
-    m.header.frame_id = frame
-    m.heave = H0 * math.cos(OMEGA * t) if heave is None else heave
-    m.pitch, m.flap, m.freestream_speed = pitch, 0.0, speed
-    r = rates if rates is not None else (-H0 * OMEGA * math.sin(OMEGA * t), 0.0, 0.0)
-    m.heave_rate, m.pitch_rate, m.flap_rate = r
-    m.heave_accel = -H0 * OMEGA ** 2 * math.cos(OMEGA * t) if rates is None else math.nan
-    m.pitch_accel = m.flap_accel = 0.0 if rates is None else math.nan
-    m.pitch_pivot = math.nan
     return bytes(serialize_message(m))
 
 

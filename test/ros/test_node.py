@@ -31,6 +31,7 @@ from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from ullt_msgs.msg import WingKinematics, WingLoads, WingModel  # noqa: E402
 
+from ullt_ros.ros.kinematics_sim import kinematics_msg  # noqa: E402
 from ullt_ros.ros.testing import (diag_values, fit_first_harmonic, ns_to_stamp, phase_deg,  # noqa: E402
                          random_domain, reliable, ros_env, spin_for, spin_future,
                          spin_until, stamp_ns, start_loads_node, start_sim)
@@ -267,17 +268,9 @@ class Driver:
         return s
 
     def kin(self, stamp, heave_m=None, pitch=0.0, speed=math.nan):
-        m = WingKinematics()
-        m.header.stamp = ns_to_stamp(stamp)
-        m.header.frame_id = "wing"
         t = (stamp - self.t0) * 1e-9
-        m.heave = H0 * math.cos(OMEGA * t) if heave_m is None else heave_m
-        m.pitch, m.flap, m.freestream_speed = pitch, 0.0, speed
-        nan = math.nan
-        m.heave_rate = m.pitch_rate = m.flap_rate = nan
-        m.heave_accel = m.pitch_accel = m.flap_accel = nan
-        m.pitch_pivot = nan
-        return m
+        h = H0 * math.cos(OMEGA * t) if heave_m is None else heave_m
+        return kinematics_msg(stamp, (h, pitch, 0.0), speed=speed)
 
     def send(self, msg):
         self.pub.publish(msg)

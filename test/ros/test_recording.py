@@ -454,21 +454,15 @@ def test_sim_time_without_clock_records_one_clock(tmp_path):
     (before: the system time, so one bag held two clocks 57 years apart). A real node in
     this process, its bag read back."""
     from rclpy.serialization import serialize_message
-    from ullt_msgs.msg import WingKinematics
     from ullt_ros.formats.bag_reader import read_bag
+    from ullt_ros.ros.kinematics_sim import kinematics_msg
 
     with _node_in_this_process("-p", "use_sim_time:=true", "-p", "record:=true",
                                "-p", f"record_path:={tmp_path / 'b'}") as node:
         for i in range(200):                     # sim stamps from 1 s, 1 kHz
-            m = WingKinematics()
             t = 1_000_000_000 + i * 1_000_000
-            m.header.stamp.sec, m.header.stamp.nanosec = divmod(t, 10**9)
-            m.header.frame_id = "wing"
-            m.freestream_speed = 0.1
-            m.heave = 0.005 * math.sin(2 * math.pi * 0.127 * t * 1e-9)
-            for f in ("heave_rate", "pitch_rate", "flap_rate", "heave_accel", "pitch_accel",
-                      "flap_accel", "pitch_pivot"):
-                setattr(m, f, math.nan)
+            m = kinematics_msg(t, (0.005 * math.sin(2 * math.pi * 0.127 * t * 1e-9), 0.0, 0.0),
+                               speed=0.1)
             node._on_kinematics(serialize_message(m))
         node._diag_tick()
     recs = read_bag(tmp_path / "b").records

@@ -22,8 +22,9 @@ from rclpy.serialization import serialize_message
 from ullt_msgs.msg import WingKinematics, WingLoads
 
 from ullt_ros.estimation.source import RELEASE_AFTER
-from ullt_ros.ros.testing import diag_values, latest_diagnostics, ns_to_stamp, probe_node, \
-    stamp_ns, start_loads_node
+from ullt_ros.ros.kinematics_sim import kinematics_msg
+from ullt_ros.ros.testing import diag_values, latest_diagnostics, probe_node, stamp_ns, \
+    start_loads_node
 
 CHORD, K, U, H0 = 0.1, 0.4, 1.0, 0.05
 OMEGA = 2 * U * K / CHORD
@@ -34,15 +35,10 @@ FIELDS = ("lift_coefficient", "moment_coefficient", "thrust_coefficient", "lift"
 
 
 def _kin(stamp: int, t: float, frame: str, h0: float, phase: float) -> bytes:
-    m = WingKinematics()
-    m.header.stamp = ns_to_stamp(stamp)
-    m.header.frame_id = frame
-    m.heave = h0 * math.cos(OMEGA * t + phase)
-    m.heave_rate = -h0 * OMEGA * math.sin(OMEGA * t + phase)
-    m.heave_accel = -h0 * OMEGA ** 2 * math.cos(OMEGA * t + phase)
-    m.pitch = m.flap = m.pitch_rate = m.flap_rate = m.pitch_accel = m.flap_accel = 0.0
-    m.freestream_speed = math.nan
-    m.pitch_pivot = math.nan
+    th = OMEGA * t + phase
+    m = kinematics_msg(stamp, (h0 * math.cos(th), 0.0, 0.0),
+                       (-h0 * OMEGA * math.sin(th), 0.0, 0.0),
+                       (-h0 * OMEGA ** 2 * math.cos(th), 0.0, 0.0), frame_id=frame)
     return bytes(serialize_message(m))
 
 

@@ -11,12 +11,13 @@ rate is exact; ``duration`` > 0 stops after that many seconds of samples and exi
 """
 from __future__ import annotations
 
+import math
 import time
 
+from builtin_interfaces.msg import Time as TimeMsg
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.qos_overriding_options import QoSOverridingOptions
-from rclpy.time import Time
 from sensor_msgs.msg import JointState
 from ullt_msgs.msg import WingKinematics
 
@@ -24,6 +25,24 @@ from ullt_ros.core.kinematics import Harmonic, Kinematics, reduced_to_hz
 from ullt_ros.ros import params as P
 from ullt_ros.ros.declare import declare_table, print_help_and_exit
 from ullt_ros.ros.spin import spin_node
+
+
+def kinematics_msg(stamp_ns: int, q, rates=None, accels=None, *, frame_id: str = "wing",
+                   speed: float = math.nan, pivot: float = math.nan) -> WingKinematics:
+    """The WingKinematics message of one sample: ``q`` = (heave [m], pitch [rad], flap [rad])
+    at ``stamp_ns`` [ns]; ``rates`` [m/s, rad/s] and ``accels`` [m/s^2, rad/s^2] in the same
+    order, None: not given (NaN); ``speed`` [m/s] and ``pivot`` NaN: the node's defaults."""
+    nan3 = (math.nan,) * 3
+    m = WingKinematics()
+    m.header.stamp = TimeMsg(sec=int(stamp_ns // 1_000_000_000),
+                             nanosec=int(stamp_ns % 1_000_000_000))
+    m.header.frame_id = frame_id
+    m.freestream_speed = float(speed)
+    m.heave, m.pitch, m.flap = (float(x) for x in q)
+    m.heave_rate, m.pitch_rate, m.flap_rate = (float(x) for x in (rates or nan3))
+    m.heave_accel, m.pitch_accel, m.flap_accel = (float(x) for x in (accels or nan3))
+    m.pitch_pivot = float(pivot)
+    return m
 
 
 def kinematics_from(values: dict) -> Kinematics:
@@ -93,21 +112,11 @@ class KinematicsSim(Node):
 
     def _send(self, t):
         q, qd, qdd = self.kin.sample(t)
-        stamp = Time(nanoseconds=self.t0_ns + round(t * 1e9)).to_msg()   # exact ns timeline
         v = self.values
-        m = WingKinematics()
-        m.header.stamp = stamp
-        m.header.frame_id = v["frame_id"]
-        m.freestream_speed = float(v["speed"])
-        m.heave, m.pitch, m.flap = q
-        nan = float("nan")
-        if v["include_rates"]:
-            m.heave_rate, m.pitch_rate, m.flap_rate = qd
-            m.heave_accel, m.pitch_accel, m.flap_accel = qdd
-        else:
-            m.heave_rate = m.pitch_rate = m.flap_rate = nan
-            m.heave_accel = m.pitch_accel = m.flap_accel = nan
-        m.pitch_pivot = float(v["pitch_pivot"])
+        given = v["include_rates"]
+        m = kinematics_msg(self.t0_ns + round(t * 1e9), q,       # exact ns timeline
+                           qd if given else None, qdd if given else None,
+                           frame_id=v["frame_id"], speed=v["speed"], pivot=v["pitch_pivot"])
         self.pub.publish(m)
         if self.js_pub is not None:
             js = JointState()
