@@ -202,31 +202,21 @@ def test_start_end_and_mode_options(live, params_file, capsys, full):
 def js_bag(tmp_path_factory):
     """A bag written with BagWriter: the same heave as WingKinematics (/wk, accelerations
     NaN) and as JointState (/js), rclpy-serialized."""
-    from builtin_interfaces.msg import Time
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
-    from ullt_msgs.msg import WingKinematics
     from ullt_ros.core.kinematics import Kinematics
     from ullt_ros.formats.recording import BagWriter
+    from ullt_ros.ros.kinematics_sim import kinematics_msg
     path = tmp_path_factory.mktemp("js") / "bag"
     kin = Kinematics.sinusoid(K * 2 * U / CHORD / (2 * math.pi), heave=H0)
     w = BagWriter(str(path))
     w.add_topic("/wk", "ullt_msgs/msg/WingKinematics")
     w.add_topic("/js", "sensor_msgs/msg/JointState")
     t0 = 1_700_000_000 * 10**9
-    nan = float("nan")
     for n in range(int(5 * RATE)):
         ns = t0 + int(round(n * 1e9 / RATE))
         q, qd, _ = kin.sample(n / RATE)
-        stamp = Time(sec=ns // 10**9, nanosec=ns % 10**9)
-        m = WingKinematics()
-        m.header.stamp = stamp
-        m.header.frame_id = "wing"
-        m.freestream_speed = U
-        m.heave, m.pitch, m.flap = q
-        m.heave_rate, m.pitch_rate, m.flap_rate = qd
-        m.heave_accel = m.pitch_accel = m.flap_accel = nan
-        m.pitch_pivot = nan
+        m = kinematics_msg(ns, q, qd, speed=U)
         j = JointState()
         j.header = m.header
         j.name = ["flap", "heave", "pitch"]              # any order
@@ -316,6 +306,24 @@ def test_no_outputs_at_all_still_writes_the_summary(js_bag, capsys, tmp_path):
                             "-o", out_dir], capsys)
     assert code == 0, err
     assert json.loads((out_dir / "summary.json").read_text())["samples"] == 5 * RATE
+
+
+def test_topic_and_joint_states_topic_are_exclusive(js_bag, capsys, tmp_path):
+    """One input per replay: both options are a usage error, exit 2 (before: the JointState
+    topic was used and --topic silently ignored)."""
+    with pytest.raises(SystemExit) as exc:
+        _main([js_bag, "--topic", "/wk", "--joint-states-topic", "/js", "-o", tmp_path], capsys)
+    assert exc.value.code == 2
+    assert "not allowed with" in capsys.readouterr().err
+
+
+def test_a_file_that_is_not_mcap_is_an_error(capsys, tmp_path):
+    """A text file named .mcap: exit 2, "not an MCAP file", no summary of 0 samples."""
+    f = tmp_path / "notes.mcap"
+    f.write_text("garbage")
+    code, out, err = _main([f, "-o", tmp_path / "o"], capsys)
+    assert code == 2 and "not an MCAP file" in err and "truncated" not in err, err
+    assert out == ""
 
 
 @pytest.mark.parametrize("text", ["- a\n- b\n", "loads_node:\n  ros__parameters: 5\n"])

@@ -149,6 +149,27 @@ def test_not_a_bag(tmp_path):
         read_bag(tmp_path / "notes.txt")
 
 
+@pytest.mark.parametrize("data", [b"garbage", bytes(range(256)) * 20])
+def test_a_file_without_the_mcap_magic_is_not_an_mcap_file(ours, tmp_path, data):
+    """Text or random bytes named .mcap: "not an MCAP file" (before: "truncated: the file ends
+    before the MCAP footer", or the mcap library's InvalidMagic, as a read that stopped). In a
+    bag folder: that file is a problem of the read, the folder's other files are read."""
+    f = tmp_path / "x.mcap"
+    f.write_bytes(data)
+    with pytest.raises(BagReadError, match="not an MCAP file"):
+        read_bag(f)
+    folder = tmp_path / "bag"
+    shutil.copytree(ours[0], folder)
+    meta = folder / "metadata.yaml"
+    info = yaml.safe_load(meta.read_text())
+    info["rosbag2_bagfile_information"]["relative_file_paths"].append("bad_1.mcap")
+    meta.write_text(yaml.safe_dump(info))
+    (folder / "bad_1.mcap").write_bytes(data)
+    c = read_bag(folder)
+    assert [p for p in c.problems if "not an MCAP file" in p and "bad_1.mcap" in p], c.problems
+    assert len(c.records) == len(ours[3].records)
+
+
 # ------------------------------------------------------------------------------------------
 # our BagWriter: damaged and killed recordings
 # ------------------------------------------------------------------------------------------

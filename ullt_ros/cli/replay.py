@@ -316,8 +316,9 @@ def build_parser():
     p.add_argument("--lesp-critical", type=_positive("--lesp-critical"))
     p.add_argument("--default-speed", type=_positive("--default-speed"),
                    help="U [m/s] for samples without one")
-    p.add_argument("--topic", help="WingKinematics topic (default: every one in the bag)")
-    p.add_argument("--joint-states-topic", help="use this JointState topic instead")
+    source = p.add_mutually_exclusive_group()
+    source.add_argument("--topic", help="WingKinematics topic (default: every one in the bag)")
+    source.add_argument("--joint-states-topic", help="use this JointState topic instead")
     p.add_argument("--start", type=float, help="skip samples before this time [s from the first]")
     p.add_argument("--end", type=float, help="stop after this time [s from the first]")
     p.add_argument("--no-rrd", action="store_true", help="do not write replay.rrd")

@@ -108,6 +108,8 @@ def _read(p: Path, want: _Want) -> BagContents:
         storage = "mcap"
         if p.suffix == ".zstd":
             mode, fmt = "file", "zstd"
+        elif not _has_magic(p):
+            raise BagReadError(f"{p}: not an MCAP file (it does not start with the MCAP magic)")
     else:
         raise BagReadError(f"{p}: not a rosbag2 bag (expected a bag folder, an .mcap or a "
                            f".db3 file)")
@@ -160,8 +162,10 @@ def _mcap_files(p: Path, info: dict) -> list[Path]:
 
 
 def _is_mcap(p: Path) -> bool:
-    if p.suffix == ".mcap" or p.name.endswith(".mcap.zstd"):
-        return True
+    return p.suffix == ".mcap" or p.name.endswith(".mcap.zstd") or _has_magic(p)
+
+
+def _has_magic(p: Path) -> bool:
     with open(p, "rb") as f:
         return f.read(8) == _MAGIC
 
@@ -216,6 +220,10 @@ def _stream_mcap(f: Path, message_zstd: bool, want: _Want, part: BagContents) ->
     channels: dict[int, tuple[str, str]] = {}
     n = 0
     size = f.stat().st_size
+    if f.suffix != ".zstd" and not _has_magic(f):
+        part.problems.append(f"{f}: not an MCAP file (it does not start with the MCAP magic); "
+                             f"nothing was read from it")
+        return
     with open(f, "rb") as raw:
         stream = zstandard.ZstdDecompressor().stream_reader(raw) if f.suffix == ".zstd" else raw
         try:
