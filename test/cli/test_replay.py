@@ -127,9 +127,9 @@ def test_summary_cycles_match_core(full, live):
     first_valid = stamps[np.argmax(valid)]
     assert valid[np.argmax(valid):].all(), "estimate lost validity after locking"
     cl_ref, lesp_ref = _core(np.array(s["stations"]))
-    full_cycles = [c for c in s["cycles"] if c["t_start"] >= first_valid]
-    assert len(full_cycles) >= 2, s["cycles"]
-    for c in full_cycles:
+    assert all(c["t_start"] >= first_valid for c in s["cycles"])     # complete cycles only
+    assert len(s["cycles"]) >= 2, s["cycles"]
+    for c in s["cycles"]:
         assert abs(c["CL_amplitude"] / cl_ref - 1) < 0.01, (c, cl_ref)
         assert abs(c["frequency_hz"] / (K * 2 * U / CHORD / (2 * math.pi)) - 1) < 1e-3
     # LESP peaks: one per station, |LESP| amplitude of the core (h0* scaled)
@@ -248,6 +248,33 @@ def test_joint_states_equal_kinematics(js_bag, mode):
     for key in ("CL", "CM", "lift", "moment", "lesp"):
         np.testing.assert_allclose(b[key], a[key], rtol=0, atol=1e-9, equal_nan=True,
                                    err_msg=key)
+
+
+@pytest.mark.parametrize("mode", ["harmonic", "state_space"])
+def test_summary_reports_only_complete_cycles(js_bag, mode):
+    """Every cycle in the summary is complete (every estimate in it valid), and its mean C_T
+    and C_P are the frequency domain's (core.thrust) within 0.1 %. A cycle only partly valid
+    (the one in which the harmonic mode's first window completes) is counted in
+    ``partial_cycles``, not reported: its mean over the valid part was C_T up to 7 % off."""
+    from ullt_ros import ULLTSolver, heave
+    from ullt_ros.cli.replay import replay, summarize
+    from ullt_ros.core.thrust import thrust_mean
+    from ullt_ros.formats.bag_reader import read_bag
+    from ullt_ros.ros import params as P
+    values = dict(P.defaults(), default_speed=U, estimator_mode=mode)
+    res, est = replay(read_bag(js_bag).records, values, kinematics_topic="/wk")
+    s = summarize(res, est)
+    ref = thrust_mean(ULLTSolver(est.wing), K, heave())
+    h2 = (H0 / CHORD) ** 2
+    t, valid = res["t"], res["status"] == 0
+    assert len(s["cycles"]) >= 2, s["cycles"]
+    for c in s["cycles"]:
+        inside = (t >= c["t_start"]) & (t < c["t_end"])
+        assert valid[inside].all()
+        assert c["CT_mean"] == pytest.approx(ref.CT * h2, rel=1e-3)
+        assert c["CP_mean"] == pytest.approx(ref.CP * h2, rel=1e-3)
+    if mode == "harmonic":                        # valid from mid-cycle, after one window
+        assert s["partial_cycles"] >= 1
 
 
 def test_stage_clock_times_every_stage_and_changes_nothing(js_bag, tmp_path):

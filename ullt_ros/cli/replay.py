@@ -213,8 +213,15 @@ def _first_harmonic(t, y, omega):
     return complex(c[0], -c[1])          # y ~ Re(Y e^{i omega t})
 
 
+#: a cycle is complete (reported in the summary) if no two of its samples, nor its edges and
+#: their nearest samples, are more than this many median sample intervals apart
+CYCLE_GAP = 1.5
+
+
 def summarize(res: dict, est: LoadEstimator) -> dict:
-    """Per-cycle first harmonics, LESP peaks per section, LEV-warning intervals."""
+    """Per-cycle first harmonics and means of the complete cycles (every estimate valid, no
+    samples missing; the others are counted in ``partial_cycles``), LESP peaks per section,
+    LEV-warning intervals."""
     from ullt_ros.estimation.harmonic import dominant_crossings
 
     t, valid = res["t"], res["status"] == 0
@@ -223,15 +230,23 @@ def summarize(res: dict, est: LoadEstimator) -> dict:
            "valid_samples": int(valid.sum()), "estimator_mode": est.config.mode,
            "wing": est.wing.describe(), "lesp_critical": est.config.lesp_critical,
            "stations": [float(s) for s in est.table.stations], "conventions": CONVENTIONS,
-           "cycles": [], "lesp_peaks": [], "lev_intervals": []}
+           "cycles": [], "partial_cycles": 0, "lesp_peaks": [], "lev_intervals": []}
     if t.size == 0:
         return out
     out["t_start"], out["t_end"] = float(t[0]), float(t[-1])
-    # cycles of the dominant kinematic channel
+    # cycles of the dominant kinematic channel: only complete ones (every estimate in the
+    # cycle valid, no gap wider than CYCLE_GAP intervals): a mean over part of a cycle is not a
+    # cycle mean (the first cycle after the warm-up was up to 7 % off in C_T)
     x, tc = dominant_crossings(t, res["q"])
+    dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
     for a, b in zip(tc[:-1], tc[1:]):
-        sel = (t >= a) & (t < b) & valid
+        inside = (t >= a) & (t < b)
+        sel = inside & valid
         if sel.sum() < 8:
+            continue
+        edges = np.diff(np.concatenate([[a], t[inside], [b]]))
+        if not valid[inside].all() or edges.max() > CYCLE_GAP * dt:
+            out["partial_cycles"] += 1
             continue
         omega = 2 * math.pi / (b - a)
         ts = t[sel] - a
@@ -286,6 +301,9 @@ def format_summary(s: dict) -> str:
                          f"{c.get('CT_mean', math.nan):10.5f} {c.get('CP_mean', math.nan):10.5f}")
     else:
         lines.append("  no complete cycle with valid estimates")
+    if s.get("partial_cycles"):
+        lines.append(f"  {s['partial_cycles']} cycles not reported: not every estimate in them is "
+                     f"valid, or samples are missing (warm-up, resync, dropped samples)")
     if s["lesp_peaks"]:
         peaks = s["lesp_peaks"]
         top = max(peaks, key=lambda p: p["peak_abs_lesp"])

@@ -272,8 +272,10 @@ class StateSpaceStepper:
     # -- one sample ------------------------------------------------------------------------
     def step(self, t, q, U, rates, accels, dt_ref=0.0) -> tuple[np.ndarray | None, int]:
         status = 0
+        given = rates is not None and (rates[0] == rates[0] or rates[1] == rates[1]
+                                       or rates[2] == rates[2])      # some rate not NaN
         if self._prev is not None and self._complete:
-            self._outlier_test(t, q, rates, accels)
+            self._outlier_test(t, q, rates if given else None, accels)
         ts = self.cbar / (2.0 * U)                   # d/ds = ts d/dt, s = 2 U t / cbar
         self._push_node(t, q, rates, max(CLUSTER_FRACTION * dt_ref, CLUSTER_DS * ts))
         r, acc = rates, accels
@@ -290,7 +292,7 @@ class StateSpaceStepper:
                 self._suspect -= 1
                 status |= _IMPLAUSIBLE
         self._complete = complete
-        if rates is not None:                        # the motion's range, for _rates_disagree
+        if given:                                    # the motion's range, for _rates_disagree
             self._envelope(t, q, ts)
         self.rates = r                               # du/dt, for the power
         self._acc = acc
