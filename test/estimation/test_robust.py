@@ -913,16 +913,19 @@ def test_state_space_samples_after_dropped_ones_are_not_outliers(give):
                 (drop, start)
 
 
-def given_rates_run(spc, give, n_cycles, over=None, motion=None, noise=0.0):
+def given_rates_run(spc, give, n_cycles, over=None, motion=None, noise=0.0, scale=(1.0, 1.0),
+                    bias=0.0):
     """State space over n_cycles of the clean motion (or motion(t) -> (q, rates)) sampled spc
     times a cycle with its rates (and accelerations: give "both") given; over: {index: field
-    changes}; noise: Gaussian position noise, that fraction of each amplitude (seeded)."""
+    changes}; noise: Gaussian position noise, that fraction of each amplitude (seeded); the
+    given heave and pitch rates multiplied by scale and offset by bias x their peak."""
     rng = np.random.default_rng(7)
     dt, est, out = PERIOD / spc, make("state_space"), []
     for i in range(n_cycles * spc):
         t = i * dt
         if motion is None:
             q, r, a = kin(t, give)
+            r = (r[0] * scale[0] + bias * H0 * OMEGA, r[1] * scale[1] + bias * A0 * OMEGA, 0.0)
         else:
             q, r = motion(t)
             a = (0.0, 0.0, 0.0) if give == "both" else None
@@ -962,8 +965,8 @@ def test_state_space_position_glitch_with_given_rates_is_refused(spc, give, fiel
 @pytest.mark.parametrize("spc", [12, 33, 100, 1000])
 @pytest.mark.parametrize("give", ["vel", "both"])
 def test_state_space_given_rates_check_keeps_kinks_and_noise(spc, give):
-    """The check of the positions against the given rates refuses nothing that is a real
-    motion: a triangle wave (rate reversals within a sample: the trapezoid misses by up to
+    """The check of the positions against the given rates refuses or flags nothing that is a
+    real motion: a triangle wave (rate reversals within a sample: the trapezoid misses by up to
     4/3 of a sample step, covered by STEP_TOL; with STEP_TOL 0 this fails at 33 and 100 a
     cycle), and a sinusoid with 0.1 % position noise (covered by the residuals' running mean;
     without it, half the samples at 1000 a cycle were refused)."""
@@ -979,3 +982,35 @@ def test_state_space_given_rates_check_keeps_kinks_and_noise(spc, give):
     for out in (given_rates_run(spc, give, n_cycles, motion=motion),
                 given_rates_run(spc, give, n_cycles, noise=1e-3)):
         assert not [e for e in out if isinstance(e, RejectedSample)]
+    # ... nor flagged by the drift test: with 1 % and 3 % position noise, and on the triangle
+    # wave, valid exactly where they are without it
+    for kw in (dict(noise=1e-2), dict(noise=3e-2), dict(motion=motion)):
+        out = given_rates_run(spc, give, n_cycles, **kw)
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(ss, "DRIFT_TOL", 1e300)
+            ref = given_rates_run(spc, give, n_cycles, **kw)
+        assert [e.valid for e in out] == [e.valid for e in ref], kw
+
+
+@pytest.mark.parametrize("spc", [33, 1000])
+@pytest.mark.parametrize("give", ["vel", "both"])
+@pytest.mark.parametrize("case", ["sign", "pitch_deg_per_s", "heave_x1.5", "heave_x0.5",
+                                  "bias_10pct"])
+def test_state_space_systematically_wrong_given_rates_are_implausible(spc, give, case):
+    """Given rates in other units, of the wrong sign or scale, or with a bias: each sample
+    may pass the glitch test, but the positions drift from the integral of the rates (the
+    leaky sum of the residuals, in which position noise telescopes): IMPLAUSIBLE. No valid
+    estimate is more than 5 % of the clean C_L peak off. Before: all valid, C_L up to 10x the
+    peak off (pitch rates in deg/s), 1.7x (wrong sign), 1x (heave rate x2)."""
+    kw = {"sign": dict(scale=(-1.0, -1.0)), "pitch_deg_per_s": dict(scale=(1.0, 180 / math.pi)),
+          "heave_x1.5": dict(scale=(1.5, 1.0)), "heave_x0.5": dict(scale=(0.5, 1.0)),
+          "bias_10pct": dict(bias=0.1)}[case]
+    n_cycles = 10 if spc == 33 else 3
+    clean = given_rates_run(spc, give, n_cycles)
+    peak = max(abs(e.CL) for e in clean[-spc:])
+    out = given_rates_run(spc, give, n_cycles, **kw)
+    off = [abs(a.CL - b.CL) / peak for a, b in zip(out, clean)
+           if not isinstance(a, RejectedSample) and a.valid and b.valid]
+    assert max(off, default=0.0) < 0.05, (len(off), max(off))
+    assert all(isinstance(a, RejectedSample) or not a.valid or b.valid
+               for a, b in zip(out, clean))        # (and none valid where the clean run is not)

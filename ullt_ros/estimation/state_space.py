@@ -106,6 +106,12 @@ STEP_TOL = 1.5
 RES_FACTOR = 10.0
 RES_MEMORY = 32
 RES_WARM = 12
+#: systematic disagreement (rates in other units, of the wrong sign or scale): the leaky sum of
+#: the residuals (time constant DRIFT_TIME, reduced time), in which position noise telescopes,
+#: beyond DRIFT_TOL of the running range and DRIFT_FACTOR x their roughness: IMPLAUSIBLE
+DRIFT_TIME = 10.0
+DRIFT_TOL = 0.1
+DRIFT_FACTOR = 4.0
 #: that many outliers in a row are a real jump of the motion: resynchronise on it
 SPIKE_CONFIRM = 3
 #: start-up: estimates are WARMING_UP until the residue-weighted bound of the transient left by
@@ -250,6 +256,11 @@ class StateSpaceStepper:
         self._env_hi: list[float] = []
         self._t_env = 0.0
         self._res_mean = [0.0, 0.0, 0.0]             # running mean of the Hermite residuals
+        self._rough = [0.0, 0.0, 0.0]                #   ... of their change, sample to sample
+        self._res_last = [0.0, 0.0, 0.0]
+        self._drift = [0.0, 0.0, 0.0]                #   their leaky sum
+        self._drift_peak = [0.0, 0.0, 0.0]           #   and its held peak
+        self._drifting = False                       # the rates disagree systematically
         self._n_res = 0
         self._suspect = 0                            # IMPLAUSIBLE for that many samples more
         self._s = 0.0                                # reduced time since the first sample
@@ -274,9 +285,9 @@ class StateSpaceStepper:
         status = 0
         given = rates is not None and (rates[0] == rates[0] or rates[1] == rates[1]
                                        or rates[2] == rates[2])      # some rate not NaN
-        if self._prev is not None and self._complete:
-            self._outlier_test(t, q, rates if given else None, accels)
         ts = self.cbar / (2.0 * U)                   # d/ds = ts d/dt, s = 2 U t / cbar
+        if self._prev is not None and self._complete:
+            self._outlier_test(t, q, rates if given else None, accels, ts)
         self._push_node(t, q, rates, max(CLUSTER_FRACTION * dt_ref, CLUSTER_DS * ts))
         r, acc = rates, accels
         complete = True
@@ -325,9 +336,11 @@ class StateSpaceStepper:
         if not (abs(r[0]) <= rb[0] and abs(r[1]) <= rb[1] and abs(r[2]) <= rb[2]
                 and abs(a[0]) <= ab[0] and abs(a[1]) <= ab[1] and abs(a[2]) <= ab[2]):
             status |= _IMPLAUSIBLE                   # estimated derivative beyond its bound
+        if given and self._drifting:                 # the given rates are systematically wrong
+            status |= _IMPLAUSIBLE
         return out, status
 
-    def _outlier_test(self, t, q, rates=None, accels=None) -> None:
+    def _outlier_test(self, t, q, rates=None, accels=None, ts=1.0) -> None:
         """Raise ``RejectedSample("outlier")`` if q is farther from the linear extrapolation of
         the last two nodes than ``SPIKE_FACTOR`` times the largest of the nodes' range,
         ``SPIKE_FLOOR`` of the plausibility bound and the extrapolation's curvature allowance
@@ -345,6 +358,7 @@ class StateSpaceStepper:
         y0, y1 = ny[-2], ny[-1]
         f = (t - t1) / (t1 - t0)
         fl = self._floor
+        what = "jump away from the recent motion"
         for m in range(3):
             e = abs(q[m] - y1[m] - f * (y1[m] - y0[m]))
             if e > SPIKE_FACTOR * fl[m]:             # (the range is needed only then,
@@ -353,19 +367,26 @@ class StateSpaceStepper:
                         and e > SPIKE_FACTOR * _curvature_allowance(nt, col, t)):
                     break
         else:
-            if rates is None or not self._rates_disagree(t, q, rates, accels):
+            if rates is None or not self._rates_disagree(t, q, rates, accels, ts):
                 self._outliers = 0
                 return
+            what = ("do not integrate the given rates from the last sample (a glitch, or "
+                    "rates in other units or signs than the positions)")
         self._outliers += 1
         if self._outliers >= SPIKE_CONFIRM:
             raise Resync(f"{self._outliers} outliers in a row at t={t:.6f} s (relative)")
-        raise RejectedSample("outlier", f"kinematics {tuple(q)!r} jump away from the recent "
-                             f"motion at t={t:.6f} s (relative)")
+        raise RejectedSample("outlier", f"kinematics {tuple(q)!r} {what} at t={t:.6f} s "
+                             f"(relative)")
 
-    def _rates_disagree(self, t, q, rates, accels) -> bool:
+    def _rates_disagree(self, t, q, rates, accels, ts) -> bool:
         """A channel whose rate is given misses the Hermite integral of the rates (and
         accelerations; where not given, the trapezoidal one of the rates) from the last sample
-        by more than ``RATES_TOL`` of the motion's range (``_env``)."""
+        by more than ``RATES_TOL`` of the motion's range (``_env``), ``STEP_TOL`` steps and
+        ``RES_FACTOR`` x the residuals' running mean: True (a glitch). For an accepted sample,
+        the leaky sum of the signed residuals (``DRIFT_TIME``) is the positions' drift from the
+        integral of the rates; beyond ``DRIFT_TOL`` of the range and ``DRIFT_FACTOR`` x the
+        residuals' roughness, the rates are systematically wrong (units, sign, scale):
+        ``_drifting`` (the estimates are IMPLAUSIBLE)."""
         t0, q0, _ = self._prev
         h = t - t0
         r0, a0 = self.rates, self._acc
@@ -374,23 +395,39 @@ class StateSpaceStepper:
         res = [0.0, 0.0, 0.0]
         for m in range(3):
             r1 = rates[m]
-            if r1 != r1:
-                continue                             # (NaN: estimated)
+            # (NaN: estimated; a still channel's move from rest, a step, is the linear test's)
+            if r1 != r1 or hi[m] - lo[m] <= self._cfloor[m]:
+                continue
             a1 = math.nan if accels is None else accels[m]
             if a1 != a1:                             # trapezoid on the rates
                 a1 = 2.0 * (r1 - r0[m]) / h - a0[m]
-            e = abs(q[m] - q0[m] - 0.5 * h * (r0[m] + r1) - h * h * (a0[m] - a1) / 12.0)
+            e = q[m] - q0[m] - 0.5 * h * (r0[m] + r1) - h * h * (a0[m] - a1) / 12.0
             res[m] = e
-            if not e <= max(RATES_TOL * (hi[m] - lo[m]), RES_FACTOR * mean[m],
-                            STEP_TOL * h * max(abs(r0[m]), abs(r1)),
-                            self._cfloor[m]):         # (NaN: disagree)
+            if not abs(e) <= max(RATES_TOL * (hi[m] - lo[m]), RES_FACTOR * mean[m],
+                                 STEP_TOL * h * max(abs(r0[m]), abs(r1)),
+                                 self._cfloor[m]):    # (NaN: disagree)
                 if n >= RES_WARM:
                     return True
-        # (accepted: the residuals' running mean, their typical size with this stream's noise)
+        # accepted: the residuals' running mean (their typical size with this stream's noise),
+        # roughness (their change from sample to sample: noise, not a smooth systematic error)
+        # and drift (their leaky sum: position noise telescopes, a scale error accumulates)
         self._n_res = n + 1
         w = 1.0 / min(n + 1, RES_MEMORY)
+        wd = min(1.0, h / (ts * DRIFT_TIME))
+        drift, peak, rough, last = self._drift, self._drift_peak, self._rough, self._res_last
+        drifting = False
         for m in range(3):
-            mean[m] += w * (res[m] - mean[m])
+            e = res[m]
+            mean[m] += w * (abs(e) - mean[m])
+            rough[m] += w * (abs(e - last[m]) - rough[m])
+            last[m] = e
+            drift[m] += e - wd * drift[m]
+            d = abs(drift[m])                        # its peak, held with the same decay (the
+            peak[m] = d if d > peak[m] else peak[m] * (1.0 - wd)     # drift crosses zero)
+            if not peak[m] <= max(DRIFT_TOL * (hi[m] - lo[m]), DRIFT_FACTOR * rough[m],
+                                  self._cfloor[m]):
+                drifting = True
+        self._drifting = drifting and n >= RES_WARM
         return False
 
     def _push_node(self, t, q, rates, merge) -> None:
