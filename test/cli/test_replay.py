@@ -277,6 +277,32 @@ def test_summary_reports_only_complete_cycles(js_bag, mode):
         assert s["partial_cycles"] >= 1
 
 
+def test_summary_cycles_of_a_bursty_stream():
+    """Samples in pairs 20 us apart every 50 ms: every cycle is complete (the interval that
+    decides is the 90th percentile, 50 ms; with the median, 20 us, every cycle was partial
+    and none reported); one cycle with a sample missing is partial."""
+    from ullt_ros.cli.replay import summarize
+    from ullt_ros.estimation.estimator import EstimatorConfig, LoadEstimator
+    from ullt_ros import Wing
+    est = LoadEstimator(EstimatorConfig(Wing.rectangular(3.0, CHORD), speed=U))
+    base = np.arange(0.0, 10.0, 0.05)
+    full = None
+    for drop, partial in ((None, 0), (102, 1)):
+        t = np.sort(np.concatenate([base, base + 20e-6]))
+        if drop is not None:
+            t = np.delete(t, [drop, drop + 1])       # one pair missing mid-run
+        n = t.size
+        q = np.zeros((n, 3))
+        q[:, 0] = np.sin(2 * math.pi * t)
+        res = dict(t=t, status=np.zeros(n, int), q=q, speed=np.full(n, U), CL=q[:, 0],
+                   CM=np.cos(2 * math.pi * t), lesp=np.zeros((n, len(est.table.stations))),
+                   lev=np.zeros(n, bool), input_messages=n, source="x", rejected={})
+        s = summarize(res, est)
+        assert s["partial_cycles"] == partial
+        full = len(s["cycles"]) if full is None else full     # (crossings 1 s to 9 s: 8)
+        assert full >= 7 and len(s["cycles"]) == full - partial
+
+
 def test_stage_clock_times_every_stage_and_changes_nothing(js_bag, tmp_path):
     """``replay(stages=...)`` (the bench's profile) times the loop's own stages, with the bag
     and .rrd written, and gives the same results as a replay without it."""

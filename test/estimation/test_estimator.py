@@ -463,9 +463,10 @@ def test_causality(variant):
     n = 437
     base = add(sinusoid("heave", 0.2 * CHORD, om), sinusoid("flap", 0.02, om, 0.4))
     other = add(sinusoid("heave", 0.5 * CHORD, 1.7 * om, 2.0), sinusoid("pitch", 0.1, om))
-    # (the new motion starts where the old one is: a jump of the positions would be refused
-    # where the rates are given, since the rates do not integrate to it; the rates change)
-    shift = base(t[n])[0] - other(t[n])[0]
+    # (with the rates given, the new motion starts where the old one is: a jump of the
+    # positions would be refused, since the rates do not integrate to it; the rates change.
+    # Without them, the positions jump)
+    shift = base(t[n])[0] - other(t[n])[0] if give else 0.0
 
     def changed(ti):
         if ti <= t[n]:

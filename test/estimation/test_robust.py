@@ -1014,3 +1014,27 @@ def test_state_space_systematically_wrong_given_rates_are_implausible(spc, give,
     assert max(off, default=0.0) < 0.05, (len(off), max(off))
     assert all(isinstance(a, RejectedSample) or not a.valid or b.valid
                for a, b in zip(out, clean))        # (and none valid where the clean run is not)
+
+
+def test_state_space_rates_appearing_later_and_still_channels():
+    """Rates given only from the 20th sample on (before: IndexError on every sample with a
+    fixed gap limit, the running range was still empty); a still pitch channel with its rate
+    given as 0 and a flicker of 1e-5 rad, or a move of 0.005 rad for one sample (a still
+    channel's move is the linear test's: before, the return was refused twice and the
+    estimator resynced, 65 samples lost); a creep of 1e-5 rad a cycle with the rate 0 (below
+    the floor: not a drift)."""
+    est = make("state_space", max_gap=100.0)
+    for i, t in enumerate(clean_times(6 * SPC)):
+        q, r, _ = kin(t, "vel")
+        e = est.push(Sample(round(t * 1e9), *q, rates=r if i >= 20 else (math.nan,) * 3))
+    assert e.valid
+    clean = given_rates_run(SPC, "vel", 10, motion=lambda t: ((kin(t)[0][0], 0.0, 0.0),
+                                                               (kin(t, "vel")[1][0], 0.0, 0.0)))
+    i = 8 * SPC
+    for over, creep in (({i: {"pitch": 1e-5}}, 0.0), ({i: {"pitch": 5e-3}}, 0.0),
+                        (None, 1e-5 / PERIOD)):
+        def motion(t, creep=creep):
+            return (kin(t)[0][0], creep * t, 0.0), (kin(t, "vel")[1][0], 0.0, 0.0)
+        out = given_rates_run(SPC, "vel", 10, over=over, motion=motion)
+        assert not [e for e in out if isinstance(e, RejectedSample)], over
+        assert [e.valid for e in out[i + 1:]] == [e.valid for e in clean[i + 1:]], over

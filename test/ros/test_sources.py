@@ -128,13 +128,15 @@ def test_second_publisher_is_not_merged_in(ros):
                     assert getattr(two[s], f) == pytest.approx(getattr(ref[s], f), rel=1e-9,
                                                                abs=1e-12), f
     assert n_valid > 0.5 * n
-    # input_sources:=all merges them: B's samples reach the estimator, none is rejected as
-    # another source's. B's motion does not integrate A's given rates, so the estimator
-    # answers some and refuses the others as outliers (positions against the given rates)
+    # input_sources:=all merges them: both publishers' samples are received and none is
+    # rejected as another source's, so B's reach the estimator. B's motion does not integrate
+    # A's given rates: the estimator may answer them or refuse them as outliers (positions
+    # against the given rates), but they are not filtered by source
     last = diag["all"][-1]
     assert int(last.get("rejected_other_source", "0")) == 0, last
-    reached = sum(s in merged for s in b_stamps) + int(last.get("rejected_outlier", "0"))
-    assert reached >= 0.25 * (n - lead), (reached, last)
+    assert int(last["received"]) >= 0.95 * (2 * n - lead), last
+    assert sum(s in merged for s in b_stamps) + int(last.get("rejected_outlier", "0")) \
+        >= 0.25 * (n - lead), last
     assert diag["all"][-1]["source_frame_id"] == "(all merged)"
     assert any("their samples are merged" in d["_message"] for d in diag["all"])
 

@@ -214,7 +214,7 @@ def _first_harmonic(t, y, omega):
 
 
 #: a cycle is complete (reported in the summary) if no two of its samples, nor its edges and
-#: their nearest samples, are more than this many median sample intervals apart
+#: their nearest samples, are more than this many sample intervals (the 90th percentile) apart
 CYCLE_GAP = 1.5
 
 
@@ -236,9 +236,11 @@ def summarize(res: dict, est: LoadEstimator) -> dict:
     out["t_start"], out["t_end"] = float(t[0]), float(t[-1])
     # cycles of the dominant kinematic channel: only complete ones (every estimate in the
     # cycle valid, no gap wider than CYCLE_GAP intervals): a mean over part of a cycle is not a
-    # cycle mean (the first cycle after the warm-up was up to 7 % off in C_T)
+    # cycle mean (the first cycle after the warm-up was up to 7 % off in C_T). The interval is
+    # the 90th percentile: in a bursty stream (pairs microseconds apart) the median is the
+    # burst's spacing
     x, tc = dominant_crossings(t, res["q"])
-    dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    dt = float(np.percentile(np.diff(t), 90)) if t.size > 1 else 0.0
     for a, b in zip(tc[:-1], tc[1:]):
         inside = (t >= a) & (t < b)
         sel = inside & valid

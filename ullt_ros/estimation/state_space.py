@@ -94,6 +94,10 @@ SPIKE_FLOOR = 0.05
 #: given rates: a sample whose positions miss the Hermite integral of the given rates from the
 #: last sample by more than this fraction of the motion's running range is an outlier too
 RATES_TOL = 0.01
+#: ... and never within this fraction of the plausibility bound (1.6e-4 rad of pitch by
+#: default): a channel whose running range is within it is still, and not checked (its move
+#: from rest, such as a step, is the linear test's), nor is a residual within it
+RATES_FLOOR = 1e-4
 #: ... the running range's bounds relax toward the motion with this time constant (reduced
 #: time s = 2 U t / cbar; one cycle is 2 pi / k)
 ENV_DECAY = 100.0
@@ -229,6 +233,7 @@ class StateSpaceStepper:
         # (float tuples: no numpy scalars in the per-sample checks)
         if b is None:                                # no bounds: no outlier test, no checks
             self._cfloor = (0.0,) * 6
+            self._rfloor = (0.0,) * 3
             self._floor = (math.inf,) * 3
             self._xmax = math.inf
             self._rmax_b = self._amax_b = (math.inf,) * 3
@@ -236,6 +241,7 @@ class StateSpaceStepper:
             self._floor = tuple((SPIKE_FLOOR * b.q).tolist())
             # consistency floors: positions, and velocities per second (per ts = cbar/(2U))
             self._cfloor = tuple((CONSISTENCY_FLOOR * np.concatenate([b.q, b.rate])).tolist())
+            self._rfloor = tuple((RATES_FLOOR * b.q).tolist())
             self._xmax = float(b.state.max())          # (the largest mode's bound)
             self._rmax_b, self._amax_b = tuple(b.rate.tolist()), tuple(b.accel.tolist())
 
@@ -261,6 +267,7 @@ class StateSpaceStepper:
         self._drift = [0.0, 0.0, 0.0]                #   their leaky sum
         self._drift_peak = [0.0, 0.0, 0.0]           #   and its held peak
         self._drifting = False                       # the rates disagree systematically
+        self._still = [2, 2, 2]                      # channel still (see _envelope)
         self._n_res = 0
         self._suspect = 0                            # IMPLAUSIBLE for that many samples more
         self._s = 0.0                                # reduced time since the first sample
@@ -380,34 +387,39 @@ class StateSpaceStepper:
 
     def _rates_disagree(self, t, q, rates, accels, ts) -> bool:
         """A channel whose rate is given misses the Hermite integral of the rates (and
-        accelerations; where not given, the trapezoidal one of the rates) from the last sample
-        by more than ``RATES_TOL`` of the motion's range (``_env``), ``STEP_TOL`` steps and
-        ``RES_FACTOR`` x the residuals' running mean: True (a glitch). For an accepted sample,
+        accelerations; where not given, a1 from the trapezoid rule on the rates) from the last
+        sample by more than all of ``RATES_TOL`` of the motion's running range (``_envelope``),
+        ``STEP_TOL`` sample steps, ``RES_FACTOR`` x the residuals' running mean and
+        ``RATES_FLOOR`` of the bound: True (a glitch; nothing changed). For an accepted sample,
         the leaky sum of the signed residuals (``DRIFT_TIME``) is the positions' drift from the
-        integral of the rates; beyond ``DRIFT_TOL`` of the range and ``DRIFT_FACTOR`` x the
-        residuals' roughness, the rates are systematically wrong (units, sign, scale):
-        ``_drifting`` (the estimates are IMPLAUSIBLE)."""
+        integral of the rates; its held peak beyond ``DRIFT_TOL`` of the range, ``DRIFT_FACTOR``
+        x the residuals' roughness and the floor means rates systematically wrong (units, sign,
+        scale): ``_drifting`` (the estimates are IMPLAUSIBLE). A channel still at the last
+        sample (range within the floor), or at the one before, is not checked: its move from
+        rest, such as a step, is the linear test's."""
+        lo, hi = self._env_lo, self._env_hi
+        if not lo:                                   # (the first sample with rates)
+            return False
         t0, q0, _ = self._prev
         h = t - t0
         r0, a0 = self.rates, self._acc
-        lo, hi = self._env_lo, self._env_hi
-        mean, n = self._res_mean, self._n_res
-        res = [0.0, 0.0, 0.0]
+        mean, n, fl, still = self._res_mean, self._n_res, self._rfloor, self._still
+        res: list[float | None] = []
         for m in range(3):
             r1 = rates[m]
-            # (NaN: estimated; a still channel's move from rest, a step, is the linear test's)
-            if r1 != r1 or hi[m] - lo[m] <= self._cfloor[m]:
+            if r1 != r1 or still[m]:                 # (NaN: estimated)
+                res.append(None)
                 continue
             a1 = math.nan if accels is None else accels[m]
-            if a1 != a1:                             # trapezoid on the rates
+            if a1 != a1:
                 a1 = 2.0 * (r1 - r0[m]) / h - a0[m]
             e = q[m] - q0[m] - 0.5 * h * (r0[m] + r1) - h * h * (a0[m] - a1) / 12.0
-            res[m] = e
-            if not abs(e) <= max(RATES_TOL * (hi[m] - lo[m]), RES_FACTOR * mean[m],
-                                 STEP_TOL * h * max(abs(r0[m]), abs(r1)),
-                                 self._cfloor[m]):    # (NaN: disagree)
-                if n >= RES_WARM:
-                    return True
+            ae = abs(e)
+            if not (ae <= RATES_TOL * (hi[m] - lo[m]) or ae <= fl[m]          # (cheap first;
+                    or ae <= STEP_TOL * h * max(abs(r0[m]), abs(r1))         # NaN: disagree)
+                    or ae <= RES_FACTOR * mean[m]) and n >= RES_WARM:
+                return True
+            res.append(e)
         # accepted: the residuals' running mean (their typical size with this stream's noise),
         # roughness (their change from sample to sample: noise, not a smooth systematic error)
         # and drift (their leaky sum: position noise telescopes, a scale error accumulates)
@@ -418,14 +430,16 @@ class StateSpaceStepper:
         drifting = False
         for m in range(3):
             e = res[m]
+            if e is None:
+                continue
             mean[m] += w * (abs(e) - mean[m])
             rough[m] += w * (abs(e - last[m]) - rough[m])
             last[m] = e
-            drift[m] += e - wd * drift[m]
-            d = abs(drift[m])                        # its peak, held with the same decay (the
-            peak[m] = d if d > peak[m] else peak[m] * (1.0 - wd)     # drift crosses zero)
-            if not peak[m] <= max(DRIFT_TOL * (hi[m] - lo[m]), DRIFT_FACTOR * rough[m],
-                                  self._cfloor[m]):
+            d = drift[m] = drift[m] + e - wd * drift[m]
+            d = abs(d)                               # its peak, held with the same decay (the
+            p = peak[m] = d if d > peak[m] else peak[m] * (1.0 - wd)    # drift crosses zero)
+            if not (p <= DRIFT_TOL * (hi[m] - lo[m]) or p <= fl[m]
+                    or p <= DRIFT_FACTOR * rough[m]):
                 drifting = True
         self._drifting = drifting and n >= RES_WARM
         return False
@@ -532,8 +546,9 @@ class StateSpaceStepper:
 
     def _envelope(self, t, q, ts) -> None:
         """Running range of q per channel, each bound relaxing toward q with the time constant
-        ``ENV_DECAY`` (reduced time): a motion that stops is forgotten over a few cycles."""
-        lo, hi = self._env_lo, self._env_hi
+        ``ENV_DECAY`` (reduced time): a motion that stops is forgotten over a few cycles; and
+        whether each channel is still (range within ``RATES_FLOOR`` of the bound) after q."""
+        lo, hi, still, fl = self._env_lo, self._env_hi, self._still, self._rfloor
         if not lo:
             lo.extend(q)
             hi.extend(q)
@@ -545,6 +560,9 @@ class StateSpaceStepper:
             x = q[m]
             lo[m] = x if x < lo[m] else lo[m] + w * (x - lo[m])
             hi[m] = x if x > hi[m] else hi[m] + w * (x - hi[m])
+            # still: 2 (not checked); the sample after it moved: 1 (not checked either, a return
+            # from a move of one sample); then 0 (checked)
+            still[m] = 2 if hi[m] - lo[m] <= fl[m] else (still[m] - 1 if still[m] else 0)
 
     def _startup(self, q, r, a, ds, complete) -> int:
         """WARMING_UP until the start-up transient is below ``STARTUP_DECAY`` (see

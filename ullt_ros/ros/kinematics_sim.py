@@ -39,8 +39,10 @@ def kinematics_msg(stamp_ns: int, q, rates=None, accels=None, *, frame_id: str =
     m.header.frame_id = frame_id
     m.freestream_speed = float(speed)
     m.heave, m.pitch, m.flap = (float(x) for x in q)
-    m.heave_rate, m.pitch_rate, m.flap_rate = (float(x) for x in (rates or nan3))
-    m.heave_accel, m.pitch_accel, m.flap_accel = (float(x) for x in (accels or nan3))
+    m.heave_rate, m.pitch_rate, m.flap_rate = (float(x) for x in
+                                               (nan3 if rates is None else rates))
+    m.heave_accel, m.pitch_accel, m.flap_accel = (float(x) for x in
+                                                  (nan3 if accels is None else accels))
     m.pitch_pivot = float(pivot)
     return m
 
