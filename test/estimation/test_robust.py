@@ -1038,3 +1038,24 @@ def test_state_space_rates_appearing_later_and_still_channels():
         out = given_rates_run(SPC, "vel", 10, over=over, motion=motion)
         assert not [e for e in out if isinstance(e, RejectedSample)], over
         assert [e.valid for e in out[i + 1:]] == [e.valid for e in clean[i + 1:]], over
+
+
+@pytest.mark.parametrize("spc", [33, 100, 1000])
+def test_state_space_position_noise_with_given_rates_stays_out_of_the_wake(spc):
+    """3 % position noise with the rates and accelerations given: the wake integrates the
+    given rates, not the noisy displacement change. Heave noise moves no valid C_L by more
+    than 1 % of the clean peak (the lift does not depend on the heave displacement) and pitch
+    noise by no more than 5 % (its quasi-steady term). Before: heave noise 17 %, 35 % and
+    75 % of the peak at 33, 100 and 1000 samples a cycle (this test's noise)."""
+    n_cycles = 10 if spc == 33 else 3
+    clean = given_rates_run(spc, "both", n_cycles)
+    peak = max(abs(e.CL) for e in clean[-spc:])
+    rng = np.random.default_rng(11)
+    for field, amp, tol in (("heave", H0, 0.01), ("pitch", A0, 0.05)):
+        times = [i * PERIOD / spc for i in range(n_cycles * spc)]
+        noisy = {i: {field: kin(t)[0][0 if field == "heave" else 1]
+                     + 0.03 * amp * rng.standard_normal()} for i, t in enumerate(times)}
+        out = given_rates_run(spc, "both", n_cycles, over=noisy)
+        off = [abs(a.CL - b.CL) for a, b in zip(out, clean)
+               if not isinstance(a, RejectedSample) and a.valid and b.valid]
+        assert len(off) > 0.5 * len(out) and max(off) < tol * peak, (field, max(off) / peak)

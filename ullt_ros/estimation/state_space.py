@@ -267,6 +267,7 @@ class StateSpaceStepper:
         self._drift = [0.0, 0.0, 0.0]                #   their leaky sum
         self._drift_peak = [0.0, 0.0, 0.0]           #   and its held peak
         self._drifting = False                       # the rates disagree systematically
+        self._wake_res: tuple | None = None          # this sample's residuals, for the wake
         self._still = [2, 2, 2]                      # channel still (see _envelope)
         self._n_res = 0
         self._suspect = 0                            # IMPLAUSIBLE for that many samples more
@@ -293,6 +294,7 @@ class StateSpaceStepper:
         given = rates is not None and (rates[0] == rates[0] or rates[1] == rates[1]
                                        or rates[2] == rates[2])      # some rate not NaN
         ts = self.cbar / (2.0 * U)                   # d/ds = ts d/dt, s = 2 U t / cbar
+        self._wake_res = None
         if self._prev is not None and self._complete:
             self._outlier_test(t, q, rates if given else None, accels, ts)
         self._push_node(t, q, rates, max(CLUSTER_FRACTION * dt_ref, CLUSTER_DS * ts))
@@ -325,6 +327,9 @@ class StateSpaceStepper:
         else:
             t0, q0, r0 = self._prev
             ds = (t - t0) / ts
+            e = self._wake_res
+            if e is not None:        # the wake sees the integral of the given rates, not the
+                q0 = (q0[0] + e[0], q0[1] + e[1], q0[2] + e[2])     # noise of the positions
             G = self._step_cache.get(round(math.log(ds) * DS_QUANTUM))
             if G is None:
                 G = self._cached_step(ds)
@@ -424,6 +429,8 @@ class StateSpaceStepper:
         # roughness (their change from sample to sample: noise, not a smooth systematic error)
         # and drift (their leaky sum: position noise telescopes, a scale error accumulates)
         self._n_res = n + 1
+        if n >= RES_WARM:                            # (checked channels: their residuals)
+            self._wake_res = tuple(0.0 if e is None else e for e in res)
         w = 1.0 / min(n + 1, RES_MEMORY)
         wd = min(1.0, h / (ts * DRIFT_TIME))
         drift, peak, rough, last = self._drift, self._drift_peak, self._rough, self._res_last
