@@ -400,8 +400,10 @@ def main(argv=None) -> int:
     for topic, type_name, option in ((args.topic, KINEMATICS_TYPE, "--topic"),
                                      (args.joint_states_topic, JOINT_STATE_TYPE,
                                       "--joint-states-topic")):
+        if topic is None:                              # (no pass over the records then)
+            continue
         there = sorted({r.topic for r in records if r.type_name == type_name})
-        if topic is not None and topic not in there:   # not silently the other input type
+        if topic not in there:                         # not silently the other input type
             print(f"ullt_replay: error: {option} {topic}: no {type_name} messages on it "
                   f"(its topics in the bag: {', '.join(there) or 'none'})", file=sys.stderr)
             return 2

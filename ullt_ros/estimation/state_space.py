@@ -356,7 +356,8 @@ class StateSpaceStepper:
         """Raise ``RejectedSample("outlier")`` if q is farther from the linear extrapolation of
         the last two nodes than ``SPIKE_FACTOR`` times the largest of the nodes' range,
         ``SPIKE_FLOOR`` of the plausibility bound and the extrapolation's curvature allowance
-        (which grows with the square of a gap of dropped samples), in any mode; the
+        (which grows with the square of a gap of dropped samples), in any mode, or, where
+        ``rates`` are given, if the positions do not integrate them (``_rates_disagree``); the
         ``SPIKE_CONFIRM``-th outlier in a row is a real jump of the motion: raise ``Resync``
         (nothing changed).
 
