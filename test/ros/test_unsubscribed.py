@@ -39,7 +39,17 @@ def test_wrench_is_sent_only_while_subscribed_and_always_recorded(tmp_path):
             # valid answers flow to the loads subscriber; the wrench nobody reads is not sent
             assert probe.until(lambda: sum(m.valid for m in loads) > 50 and unsent() > 50, 60), \
                 (len(loads), diag[-1:], node.log()[-2000:])
-            assert int(diag[-1].get("unsent_loads", 0)) <= 0.1 * len(loads), diag[-1]
+            # ... and none is skipped while subscribed. (The answers before the node's graph
+            # showed the probe's subscription are skipped, SUBSCRIBER_CHECK or a DDS discovery
+            # late after start: 73 of 302 in one CI run; the count is taken once it has moved
+            # on, as for the wrench below)
+            n0 = len(diag)
+            assert probe.until(lambda: len(diag) > n0 + 2, 10)
+            held_loads = int(diag[-1].get("unsent_loads", 0))
+            n1 = len(diag)
+            assert probe.until(lambda: len(diag) > n1 + 4, 10)
+            assert int(diag[-1].get("unsent_loads", 0)) == held_loads, \
+                ("loads skipped while subscribed", diag[-1])
             # a wrench subscriber gets them from its match on
             wrenches: list = []
             sub = probe.create_subscription(WrenchStamped, "/loads_node/wrench",
