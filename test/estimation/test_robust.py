@@ -914,17 +914,19 @@ def test_state_space_samples_after_dropped_ones_are_not_outliers(give):
 
 
 def given_rates_run(spc, give, n_cycles, over=None, motion=None, noise=0.0, scale=(1.0, 1.0),
-                    bias=0.0):
+                    bias=0.0, shift=0.0):
     """State space over n_cycles of the clean motion (or motion(t) -> (q, rates)) sampled spc
     times a cycle with its rates (and accelerations: give "both") given; over: {index: field
     changes}; noise: Gaussian position noise, that fraction of each amplitude (seeded); the
-    given heave and pitch rates multiplied by scale and offset by bias x their peak."""
+    given heave and pitch rates multiplied by scale and offset by bias x their peak, and the
+    rates and accelerations those of shift sample intervals later."""
     rng = np.random.default_rng(7)
     dt, est, out = PERIOD / spc, make("state_space"), []
     for i in range(n_cycles * spc):
         t = i * dt
         if motion is None:
-            q, r, a = kin(t, give)
+            q = kin(t)[0]
+            _, r, a = kin(t + shift * dt, give)
             r = (r[0] * scale[0] + bias * H0 * OMEGA, r[1] * scale[1] + bias * A0 * OMEGA, 0.0)
         else:
             q, r = motion(t)
@@ -983,7 +985,8 @@ def test_state_space_given_rates_check_keeps_kinks_and_noise(spc, give):
                 given_rates_run(spc, give, n_cycles, noise=1e-3)):
         assert not [e for e in out if isinstance(e, RejectedSample)]
     # ... nor flagged by the drift test: with 1 % and 3 % position noise, and on the triangle
-    # wave, valid exactly where they are without it
+    # wave, valid exactly where they are without it (with DRIFT_CLIP 1e300 the triangle wave
+    # is flagged at 33 a cycle: its reversals' misses, held in the sum)
     for kw in (dict(noise=1e-2), dict(noise=3e-2), dict(motion=motion)):
         out = given_rates_run(spc, give, n_cycles, **kw)
         with pytest.MonkeyPatch.context() as mp:
@@ -992,20 +995,26 @@ def test_state_space_given_rates_check_keeps_kinks_and_noise(spc, give):
         assert [e.valid for e in out] == [e.valid for e in ref], kw
 
 
-@pytest.mark.parametrize("spc", [33, 1000])
+@pytest.mark.parametrize("spc", [20, 33, 1000])
 @pytest.mark.parametrize("give", ["vel", "both"])
 @pytest.mark.parametrize("case", ["sign", "pitch_deg_per_s", "heave_x1.5", "heave_x0.5",
-                                  "bias_10pct"])
+                                  "heave_x0.9", "heave_x1.1", "bias_10pct", "bias_5pct",
+                                  "half_step_early", "one_step_late"])
 def test_state_space_systematically_wrong_given_rates_are_implausible(spc, give, case):
-    """Given rates in other units, of the wrong sign or scale, or with a bias: each sample
-    may pass the glitch test, but the positions drift from the integral of the rates (the
-    leaky sum of the residuals, in which position noise telescopes): IMPLAUSIBLE. No valid
-    estimate is more than 5 % of the clean C_L peak off. Before: all valid, C_L up to 10x the
-    peak off (pitch rates in deg/s), 1.7x (wrong sign), 1x (heave rate x2)."""
+    """Given rates in other units, of the wrong sign or scale, with a bias or shifted in time
+    (a simulator's velocities half a step early, a filter's one step late): each sample may
+    pass the glitch test, but the positions drift from the integral of the rates (the leaky
+    sum of the residuals, in which position noise telescopes): IMPLAUSIBLE. No valid estimate
+    is more than 5 % of the clean C_L peak off. Before: all valid, C_L up to 10x the peak off
+    (pitch rates in deg/s), 1.7x (wrong sign), 1x (heave rate x2); with the drift tolerance
+    of 0.1 of the range, heave rates x0.9 or x1.1 13 %, half a step early 12 % (33 a cycle),
+    one step late 15-24 % (20 to 50 a cycle)."""
     kw = {"sign": dict(scale=(-1.0, -1.0)), "pitch_deg_per_s": dict(scale=(1.0, 180 / math.pi)),
           "heave_x1.5": dict(scale=(1.5, 1.0)), "heave_x0.5": dict(scale=(0.5, 1.0)),
-          "bias_10pct": dict(bias=0.1)}[case]
-    n_cycles = 10 if spc == 33 else 3
+          "heave_x0.9": dict(scale=(0.9, 1.0)), "heave_x1.1": dict(scale=(1.1, 1.0)),
+          "bias_10pct": dict(bias=0.1), "bias_5pct": dict(bias=0.05),
+          "half_step_early": dict(shift=0.5), "one_step_late": dict(shift=-1.0)}[case]
+    n_cycles = 3 if spc == 1000 else 10
     clean = given_rates_run(spc, give, n_cycles)
     peak = max(abs(e.CL) for e in clean[-spc:])
     out = given_rates_run(spc, give, n_cycles, **kw)

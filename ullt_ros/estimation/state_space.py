@@ -110,12 +110,20 @@ STEP_TOL = 1.5
 RES_FACTOR = 10.0
 RES_MEMORY = 32
 RES_WARM = 12
-#: systematic disagreement (rates in other units, of the wrong sign or scale): the leaky sum of
-#: the residuals (time constant DRIFT_TIME, reduced time), in which position noise telescopes,
-#: beyond DRIFT_TOL of the running range and DRIFT_FACTOR x their roughness: IMPLAUSIBLE
+#: systematic disagreement (rates in other units, of the wrong sign or scale, biased or shifted
+#: in time): the leaky sum of the residuals (time constant DRIFT_TIME, reduced time), in which
+#: position noise telescopes, beyond DRIFT_TOL of the running range and DRIFT_FACTOR x their
+#: roughness: IMPLAUSIBLE. A rate error that moves C_L by a fraction f of its peak drifts by
+#: about f / 2.6 of the range (scale, bias and time shift alike, measured), so 0.02 flags rate
+#: errors worth about 5 % of C_L (0.1 left heave rates x0.9 valid, C_L 13 % off)
 DRIFT_TIME = 10.0
-DRIFT_TOL = 0.1
+DRIFT_TOL = 0.02
 DRIFT_FACTOR = 4.0
+#: ... each residual entering the sum clipped to this many times their running mean: a kink of
+#: the motion misses in one sample of many (a triangle wave's reversal: up to 2 / (samples a
+#: cycle) of the range, which the sum would hold) and adds little, a systematic error misses
+#: in every sample and is not clipped (a sinusoid's residuals peak at pi/2 x their mean)
+DRIFT_CLIP = 3.0
 #: that many outliers in a row are a real jump of the motion: resynchronise on it
 SPIKE_CONFIRM = 3
 #: start-up: estimates are WARMING_UP until the residue-weighted bound of the transient left by
@@ -400,9 +408,12 @@ class StateSpaceStepper:
         the leaky sum of the signed residuals (``DRIFT_TIME``) is the positions' drift from the
         integral of the rates; its held peak beyond ``DRIFT_TOL`` of the range, ``DRIFT_FACTOR``
         x the residuals' roughness and the floor means rates systematically wrong (units, sign,
-        scale): ``_drifting`` (the estimates are IMPLAUSIBLE). A channel still at the last
-        sample (range within the floor), or at the one before, is not checked: its move from
-        rest, such as a step, is the linear test's."""
+        scale, bias, time shift): ``_drifting`` (the estimates are IMPLAUSIBLE), from the first
+        residual on (not only after RES_WARM of them: at 20 samples a cycle the first cycle
+        was valid with such rates); each residual enters the sum clipped to ``DRIFT_CLIP`` x
+        their running mean (a kink's one miss adds little). A channel still at the last sample
+        (range within the floor), or at the one before, is not checked: its move from rest,
+        such as a step, is the linear test's."""
         lo, hi = self._env_lo, self._env_hi
         if not lo:                                   # (the first sample with rates)
             return False
@@ -443,13 +454,15 @@ class StateSpaceStepper:
             mean[m] += w * (abs(e) - mean[m])
             rough[m] += w * (abs(e - last[m]) - rough[m])
             last[m] = e
+            c = DRIFT_CLIP * mean[m]
+            e = c if e > c else (-c if e < -c else e)
             d = drift[m] = drift[m] + e - wd * drift[m]
             d = abs(d)                               # its peak, held with the same decay (the
             p = peak[m] = d if d > peak[m] else peak[m] * (1.0 - wd)    # drift crosses zero)
             if not (p <= DRIFT_TOL * (hi[m] - lo[m]) or p <= fl[m]
                     or p <= DRIFT_FACTOR * rough[m]):
                 drifting = True
-        self._drifting = drifting and n >= RES_WARM
+        self._drifting = drifting
         return False
 
     def _push_node(self, t, q, rates, merge) -> None:
