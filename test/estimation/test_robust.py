@@ -1025,6 +1025,28 @@ def test_state_space_systematically_wrong_given_rates_are_implausible(spc, give,
                for a, b in zip(out, clean))        # (and none valid where the clean run is not)
 
 
+def test_state_space_names_the_channels_whose_given_rates_drift():
+    """rates_drifting names the channel whose positions drift from its given rates while its
+    estimates are IMPLAUSIBLE for it (heave rates x1.5, pitch rates right), and nothing once
+    the rates are no longer given, for the clean rates, or in harmonic mode."""
+    for mode in MODES:
+        est = make(mode)
+        drifts = []
+        for i, t in enumerate(clean_times(10 * SPC)):
+            q, r, _ = kin(t, "vel")
+            if mode == "state_space" and i < 8 * SPC:
+                r = (1.5 * r[0], r[1], r[2])
+            e = est.push(Sample(round(t * 1e9), *q, rates=None if i >= 9 * SPC else r))
+            drifts.append((est.rates_drifting, e.valid))
+        if mode == "harmonic":
+            assert all(d == () for d, _ in drifts)
+            continue
+        wrong = drifts[2 * SPC:8 * SPC]
+        assert all(d == ("heave",) and not v for d, v in wrong)
+        assert all(d == () for d, _ in drifts[9 * SPC:]) and drifts[-1][1]
+        assert {d for d, _ in drifts[:8 * SPC]} <= {(), ("heave",)}
+
+
 def test_state_space_rates_appearing_later_and_still_channels():
     """Rates given only from the 20th sample on (before: IndexError on every sample with a
     fixed gap limit, the running range was still empty); a still pitch channel with its rate

@@ -71,3 +71,17 @@ def test_latency_percentiles():
     c = {"received": 100, "published": 100}
     _, _, kv = build_status(_window({}, c, latencies_ms=np.arange(1.0, 101.0)))
     assert float(kv["latency_p50_ms"]) == 50.5 and float(kv["latency_p99_ms"]) > 99
+
+
+def test_given_rates_that_drift_from_the_positions_are_named():
+    """The estimator's rates_drifting (state space: positions that do not integrate to the
+    given rates) is named with the channel, beside the error of no valid estimate."""
+    c = {"received": 100, "published": 100, "published_invalid_values": 100}
+    level, msg, kv = build_status(_window({}, c, last_status=64, rates_drifting=("heave",)))
+    assert level == ERROR and "no valid estimate" in msg
+    assert "integral of the given heave rate:" in msg and kv["rates_drifting"] == "heave"
+    _, msg, kv = build_status(_window({}, c, last_status=64,
+                                      rates_drifting=("heave", "pitch")))
+    assert "given heave and pitch rates:" in msg and kv["rates_drifting"] == "heave,pitch"
+    _, msg, kv = build_status(_window({}, {"received": 100, "published": 100}))
+    assert "integral" not in msg and kv["rates_drifting"] == "none"

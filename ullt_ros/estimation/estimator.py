@@ -288,6 +288,15 @@ class LoadEstimator:
     def locked(self) -> bool:
         return self._strategy.locked
 
+    @property
+    def rates_drifting(self) -> tuple[str, ...]:
+        """State space: the channels ("heave", "pitch", "flap") whose positions drift from the
+        integral of the rates given with them at the last sample, which made its estimate
+        IMPLAUSIBLE (rates in other units, of the wrong sign or scale, biased or shifted in
+        time; docs/estimation.md §5.3); () if none, and in harmonic mode."""
+        s = self._strategy
+        return s.rates_drifting if isinstance(s, StateSpaceStepper) else ()
+
     # -- input ---------------------------------------------------------------------------
     def update(self, t: float, heave: float = 0.0, pitch: float = 0.0, flap: float = 0.0,
                speed: float | None = None, rates=None, accels=None,

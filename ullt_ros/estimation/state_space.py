@@ -34,7 +34,7 @@ import numpy as np
 from scipy import optimize
 from scipy.linalg.lapack import dposv as _dposv
 
-from ullt_ros.core.transfer import TransferTable
+from ullt_ros.core.transfer import MODES, TransferTable
 from ullt_ros.estimation.bounds import Bounds
 from ullt_ros.estimation.outputs import Status, stack_outputs
 from ullt_ros.estimation.sample import RejectedSample
@@ -274,7 +274,8 @@ class StateSpaceStepper:
         self._res_last = [0.0, 0.0, 0.0]
         self._drift = [0.0, 0.0, 0.0]                #   their leaky sum
         self._drift_peak = [0.0, 0.0, 0.0]           #   and its held peak
-        self._drifting = False                       # the rates disagree systematically
+        self._drifting: tuple[int, ...] = ()         # channels whose rates disagree
+        self._given = False                          # the last sample gave rates
         self._wake_res: tuple | None = None          # this sample's residuals, for the wake
         self._still = [2, 2, 2]                      # channel still (see _envelope)
         self._n_res = 0
@@ -296,6 +297,13 @@ class StateSpaceStepper:
         """The start-up transient has decayed (or the wing started from rest)."""
         return self._settled
 
+    @property
+    def rates_drifting(self) -> tuple[str, ...]:
+        """The channels (``core.transfer.MODES``) whose positions drift from the integral of
+        their given rates at the last sample (its estimate is IMPLAUSIBLE); () if none, or if
+        that sample gave no rates."""
+        return tuple(MODES[m] for m in self._drifting) if self._given else ()
+
     # -- one sample ------------------------------------------------------------------------
     def step(self, t, q, U, rates, accels, dt_ref=0.0) -> tuple[np.ndarray | None, int]:
         status = 0
@@ -303,6 +311,7 @@ class StateSpaceStepper:
                                        or rates[2] == rates[2])      # some rate not NaN
         ts = self.cbar / (2.0 * U)                   # d/ds = ts d/dt, s = 2 U t / cbar
         self._wake_res = None
+        self._given = given
         if self._prev is not None and self._complete:
             self._outlier_test(t, q, rates if given else None, accels, ts)
         self._push_node(t, q, rates, max(CLUSTER_FRACTION * dt_ref, CLUSTER_DS * ts))
@@ -446,7 +455,7 @@ class StateSpaceStepper:
         w = 1.0 / min(n + 1, RES_MEMORY)
         wd = min(1.0, h / (ts * DRIFT_TIME))
         drift, peak, rough, last = self._drift, self._drift_peak, self._rough, self._res_last
-        drifting = False
+        drifting = ()
         for m in range(3):
             e = res[m]
             if e is None:
@@ -461,7 +470,7 @@ class StateSpaceStepper:
             p = peak[m] = d if d > peak[m] else peak[m] * (1.0 - wd)    # drift crosses zero)
             if not (p <= DRIFT_TOL * (hi[m] - lo[m]) or p <= fl[m]
                     or p <= DRIFT_FACTOR * rough[m]):
-                drifting = True
+                drifting += (m,)
         self._drifting = drifting
         return False
 

@@ -9,8 +9,9 @@ status describes the last window only, so it clears when the cause is gone:
   warming up or rebuilding);
 * WARN: samples were rejected or undecodable, or skipped because the node could not keep up
   with its input, in the window, the estimate is not valid
-  (warming up, rebuilding, unlocked ...), more than one publisher feeds the input, or
-  ``use_sim_time`` is on and no /clock has arrived;
+  (warming up, rebuilding, unlocked ...), the positions drift from the integral of the given
+  rates, more than one publisher feeds the input, or ``use_sim_time`` is on and no /clock
+  has arrived;
 * STALE: no input in the window;
 * OK otherwise.
 """
@@ -21,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Window", "build_status", "OK", "WARN", "ERROR", "STALE"]
+__all__ = ["Window", "build_status", "rates_drift_message", "OK", "WARN", "ERROR", "STALE"]
 
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
 
@@ -54,6 +55,16 @@ class Window:
     source: str | None = None             # frame_id of the source in use (None: all merged)
     input_busy: float = 0.0               # share of the last shedding window the callback took
     input_kept: float = 1.0               # share of the input samples processed (1: all)
+    rates_drifting: tuple = ()            # channels whose given rates disagree (estimator)
+
+
+def rates_drift_message(channels) -> str:
+    """What the node says of given rates that its positions do not integrate to."""
+    names = " and ".join(channels) + (" rates" if len(channels) > 1 else " rate")
+    return (f"the positions drift from the integral of the given {names}: in other units, "
+            "of the wrong sign or scale, biased or shifted in time? The estimates are "
+            "IMPLAUSIBLE while they do (rates not given, NaN or an empty JointState velocity, "
+            "are estimated from the positions)")
 
 
 #: samples behind the track in one window, as a share of those received, that tell of two
@@ -89,6 +100,8 @@ def build_status(w: Window) -> tuple[int, str, dict[str, str]]:
         problems.append((WARN, "rejected " + ", ".join(f"{k} {v}" for k, v in rejected.items())))
     if received and w.last_status:
         problems.append((WARN, f"estimate not valid (status {w.last_status})"))
+    if w.rates_drifting:
+        problems.append((WARN, rates_drift_message(w.rates_drifting)))
     many = {t: n for t, n in w.publishers.items() if n > 1}
     if many:
         use = ("their samples are merged (input_sources all)" if w.source is None else
@@ -123,6 +136,7 @@ def build_status(w: Window) -> tuple[int, str, dict[str, str]]:
         "source_frame_id": "(all merged)" if w.source is None else w.source,
         "input_busy": f"{w.input_busy:.2f}",
         "input_kept": f"{w.input_kept:.3f}",
+        "rates_drifting": ",".join(w.rates_drifting) or "none",
     }
     for topic, n in w.publishers.items():
         kv[f"publishers {topic}"] = str(n)

@@ -489,6 +489,9 @@ class LoadsNode(Node):
         if len(self._stamps) > 8:
             dt = np.diff(np.array(self._stamps, dtype=np.int64))
             gaps = int(np.sum(dt > 1.5 * np.median(dt)))
+        drift = est.rates_drifting if est is not None else ()
+        if drift:
+            self._throttled("rates_drifting", lambda: D.rates_drift_message(drift))
         inputs = [self.topics["kinematics"]] + ([self.topics["joint_states"]]
                                                 if self.topics["joint_states"] else [])
         out = self.outputs
@@ -510,7 +513,7 @@ class LoadsNode(Node):
             fit_error=est.model.fit_error if est is not None and est.model is not None
             else None,
             source=None if self._source.policy == "all" else (self._source.frame_id or ""),
-            input_busy=self._shed.busy, input_kept=self._shed.kept)
+            input_busy=self._shed.busy, input_kept=self._shed.kept, rates_drifting=drift)
         self._diag_t0, self._diag_prev = now, Counter(self.counts)
         level, message, kv = D.build_status(window)
         st = DiagnosticStatus(name=f"{self.get_name()}: ULLT load estimator",
