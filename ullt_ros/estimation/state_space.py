@@ -455,7 +455,7 @@ class StateSpaceStepper:
         w = 1.0 / min(n + 1, RES_MEMORY)
         wd = min(1.0, h / (ts * DRIFT_TIME))
         drift, peak, rough, last = self._drift, self._drift_peak, self._rough, self._res_last
-        drifting = ()
+        drifting: tuple[int, ...] = ()
         for m in range(3):
             e = res[m]
             if e is None:
