@@ -22,6 +22,10 @@
     heave_joint: ''        # no heave joint on a flapping MAV ('' = none, taken as 0)
     pitch_joint: wing_pitch
     flap_joint: wing_flap
+    # The JointState velocities are used as the rates. A simulator whose velocities are not the
+    # derivative of its positions (a step's end velocity beside its position, half a step
+    # away) shows as rates_drifting in /diagnostics, every estimate IMPLAUSIBLE; then set:
+    # use_input_rates: false     # rates estimated from the positions
     # QoS of the JointState input, keyed by its fully qualified name after remapping:
     # /joint_states when run without a namespace, or launched with the launch file's default
     # remapping joint_states:=/joint_states (Gazebo / ros2_control joint_state_broadcaster).

@@ -8,6 +8,7 @@ bounds: a C_L, C_M or C_T more than 3x the peak of the clean run, or not finite.
 counted from the first good sample after a fault to the first valid estimate again; the
 documented bounds (docs/estimation.md §5.4) are checked.
 """
+import dataclasses
 import functools
 import math
 from collections import Counter
@@ -1045,6 +1046,25 @@ def test_state_space_names_the_channels_whose_given_rates_drift():
         assert all(d == ("heave",) and not v for d, v in wrong)
         assert all(d == () for d, _ in drifts[9 * SPC:]) and drifts[-1][1]
         assert {d for d, _ in drifts[:8 * SPC]} <= {(), ("heave",)}
+
+
+def test_use_input_rates_false_estimates_them_from_the_positions():
+    """use_input_rates=False: the rates and accelerations samples carry are ignored, so wrong
+    ones (heave x1.5) give the estimates of the same samples without rates, valid, and
+    nothing drifts; switched back on (a flow setting), they are used and flagged again."""
+    est, ref = make("state_space", use_input_rates=False), make("state_space")
+    for t in clean_times(6 * SPC):
+        q, r, a = kin(t, "both")
+        e = est.push(Sample(round(t * 1e9), *q, rates=(1.5 * r[0], r[1], r[2]), accels=a))
+        f = ref.push(Sample(round(t * 1e9), *q))
+        assert (e.status, e.CL, e.CM, e.CT) == (f.status, f.CL, f.CM, f.CT) or \
+            (not e.valid and not f.valid)
+    assert e.valid and est.rates_drifting == ()
+    est.config = dataclasses.replace(est.config, use_input_rates=True)
+    for t in clean_times(9 * SPC)[6 * SPC:]:
+        q, r, a = kin(t, "both")
+        e = est.push(Sample(round(t * 1e9), *q, rates=(1.5 * r[0], r[1], r[2]), accels=a))
+    assert not e.valid and est.rates_drifting == ("heave",)
 
 
 def test_state_space_rates_appearing_later_and_still_channels():

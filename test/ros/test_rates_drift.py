@@ -4,13 +4,17 @@ A state-space node is sent a heave motion whose heave rates are 1.5x the true on
 scale, as from a mistaken gear ratio or unit), then the same motion with the right rates.
 Asserted: while the rates are wrong, no answer after the first cycle is valid, /diagnostics
 names the heave rate (``rates_drifting``) in its message and the node logs it; once they are
-right again, the answers are valid and ``rates_drifting`` is ``none``.
+right again, the answers are valid and ``rates_drifting`` is ``none``; with
+``use_input_rates`` set false at run time, the wrong rates again give valid answers
+(estimated from the positions).
 """
 from __future__ import annotations
 
 import math
 
 import pytest
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from ullt_msgs.msg import WingKinematics, WingLoads
@@ -70,5 +74,15 @@ def test_given_rates_that_do_not_integrate_to_the_positions_are_named(tmp_path):
             tail = [answers[s] for s in right[-CYCLE:] if s in answers]
             assert len(tail) >= 0.95 * CYCLE and all(m.valid for m in tail)
             assert proc.wait_log("integral of the given heave rate", 5), proc.log()[-2000:]
+            # the remedy it names: use_input_rates false, set at run time (a flow setting),
+            # and the same wrong rates give valid answers, estimated from the positions
+            params = AsyncParameterClient(node, "drift")
+            assert params.wait_for_services(10)
+            done = params.set_parameters([Parameter("use_input_rates", value=False)])
+            assert node.until(done.done, 10) and done.result().results[0].successful
+            again = send(10 * CYCLE, 3 * CYCLE, 1.5)
+            tail = [answers[s] for s in again[-CYCLE:] if s in answers]
+            assert len(tail) >= 0.95 * CYCLE and all(m.valid for m in tail)
+            assert node.until(lambda: diag.get("rates_drifting") == "none", 10), diag
         finally:
             proc.stop()

@@ -110,6 +110,7 @@ class EstimatorConfig:
     max_reduced_frequency: float = 8.0   # accelerations <= rate bound x this x 2U/cbar
     max_speed: float = 340.0         # U [m/s] (incompressible theory)
     max_gap: float | None = None     # [s] stamp jump that resynchronises; None: adaptive (§5)
+    use_input_rates: bool = True     # False: rates / accelerations of samples ignored (estimated)
 
     def __post_init__(self):
         checks = [("density", self.density > 0), ("speed", self.speed > 0),
@@ -234,7 +235,8 @@ class LoadEstimator:
 
     @config.setter
     def config(self, config: EstimatorConfig) -> None:
-        """Flow settings (density, default speed, min speed, LESP_crit) and the plausibility
+        """Flow settings (density, default speed, min speed, LESP_crit, the use of the input
+        rates) and the plausibility
         bounds may change at any time; the geometry and model settings need a new
         estimator."""
         self._config = config
@@ -259,6 +261,7 @@ class LoadEstimator:
         self._baccel = tuple(b.accel.tolist())
         self._out_bound = b.outputs
         self._max_gap_ns = None if config.max_gap is None else round(config.max_gap * NS_PER_S)
+        self._use_rates = config.use_input_rates
         # a new default speed is a change, not a speed outlier: no speed screen for the next
         self._last_U: float | None = None
 
@@ -330,6 +333,8 @@ class LoadEstimator:
         cfg = self._config
         U = cfg.speed if speed is None or speed != speed else float(speed)
         heave = float(heave)
+        if not self._use_rates:                      # (estimated from the positions)
+            rates = accels = None
         if pivot is not None and pivot == pivot and pivot != cfg.pivot:
             heave, rates, accels = self._repivot(float(pivot), heave, pitch, rates, accels)
         q = (heave / self.cbar, float(pitch), float(flap))

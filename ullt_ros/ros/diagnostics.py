@@ -63,8 +63,8 @@ def rates_drift_message(channels) -> str:
     names = " and ".join(channels) + (" rates" if len(channels) > 1 else " rate")
     return (f"the positions drift from the integral of the given {names}: in other units, "
             "of the wrong sign or scale, biased or shifted in time? The estimates are "
-            "IMPLAUSIBLE while they do (rates not given, NaN or an empty JointState velocity, "
-            "are estimated from the positions)")
+            "IMPLAUSIBLE while they do (set use_input_rates false, or send no rates, to have "
+            "them estimated from the positions)")
 
 
 #: samples behind the track in one window, as a share of those received, that tell of two

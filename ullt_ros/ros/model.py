@@ -17,7 +17,8 @@ def flow_config(config: EstimatorConfig, values: dict) -> EstimatorConfig:
                                speed=float(values["default_speed"]),
                                min_speed=max(float(values["min_speed"]), 1e-12),
                                lesp_critical=float(values["lesp_critical"]),
-                               lesp_limited_suction=bool(values["lesp_limited_suction"]))
+                               lesp_limited_suction=bool(values["lesp_limited_suction"]),
+                               use_input_rates=bool(values["use_input_rates"]))
 
 
 class ModelHolder:

@@ -67,6 +67,9 @@ PARAMS = (
     Param("lesp_critical", LESP_CRITICAL_PAPER, "critical LESP for the LEV flags", 1e-4, 10.0),
     Param("lesp_limited_suction", False, "thrust with the leading-edge suction above "
           "lesp_critical not realised (LEV); the loss is reported in thrust_loss_coefficient"),
+    Param("use_input_rates", True, "use the rates and accelerations the input carries; false: "
+          "estimate them from the positions (a simulator whose velocities are not the "
+          "derivative of its positions: /diagnostics rates_drifting)"),
     # plausibility bounds (docs/estimation.md section 4): samples outside are rejected as
     # implausible; defaults are EstimatorConfig's
     Param("max_heave_chords", _CFG["max_heave_chords"], "|heave| bound in mean chords (the "
@@ -262,4 +265,5 @@ def estimator_config(values: dict) -> EstimatorConfig:
         k_max=float(values["k_max"]), min_speed=max(float(values["min_speed"]), 1e-12),
         lesp_limited_suction=bool(values["lesp_limited_suction"]),
         **bounds,
-        max_gap=float(values["max_gap"]) or None)
+        max_gap=float(values["max_gap"]) or None,
+        use_input_rates=bool(values["use_input_rates"]))
