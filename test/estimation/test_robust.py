@@ -11,6 +11,7 @@ documented bounds (docs/estimation.md §5.4) are checked.
 import dataclasses
 import functools
 import math
+import sys
 from collections import Counter
 
 import numpy as np
@@ -1024,6 +1025,30 @@ def test_state_space_systematically_wrong_given_rates_are_implausible(spc, give,
     assert max(off, default=0.0) < 0.05, (len(off), max(off))
     assert all(isinstance(a, RejectedSample) or not a.valid or b.valid
                for a, b in zip(out, clean))        # (and none valid where the clean run is not)
+
+
+@pytest.mark.parametrize("k", [0.05, 0.1, 2.0])
+@pytest.mark.parametrize("case", ["sign", "heave_x0.9", "one_step_late"])
+def test_state_space_wrong_given_rates_are_implausible_at_every_frequency(k, case, monkeypatch):
+    """The same motion at other reduced frequencies, 33 samples a cycle, rates given: the
+    drift's time constant follows the motion's time scale (range / 2 max |rate|), so that
+    slow motions drift as far as fast ones, and a moving channel's first RES_WARM checked
+    samples are not valid (the drift builds up over them). No valid estimate is 5 % of the
+    clean C_L peak off. Before, with the time constant fixed at 10: heave rates x0.9 valid
+    with C_L 20 % off at k = 0.1 (55 of 190), and the wrong sign 120 % off in the first valid
+    samples at k = 0.05."""
+    omega = 2 * U * k / CHORD
+    monkeypatch.setattr(sys.modules[__name__], "OMEGA", omega)
+    monkeypatch.setattr(sys.modules[__name__], "PERIOD", 2 * math.pi / omega)
+    kw = {"sign": dict(scale=(-1.0, -1.0)), "heave_x0.9": dict(scale=(0.9, 1.0)),
+          "one_step_late": dict(shift=-1.0)}[case]
+    clean = given_rates_run(33, "vel", 6)
+    peak = max(abs(e.CL) for e in clean[-33:])
+    out = given_rates_run(33, "vel", 6, **kw)
+    off = [abs(a.CL - b.CL) / peak for a, b in zip(out, clean)
+           if not isinstance(a, RejectedSample) and a.valid and b.valid]
+    assert max(off, default=0.0) < 0.05, (len(off), max(off))
+    assert all(e.valid for e in clean[-2 * 33:])               # (the clean run is valid)
 
 
 def test_state_space_names_the_channels_whose_given_rates_drift():

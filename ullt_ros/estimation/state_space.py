@@ -106,17 +106,25 @@ ENV_DECAY = 100.0
 #: n times a cycle by (2 pi / n)^2 / 12 of it
 STEP_TOL = 1.5
 #: ... or than this many times the running mean of the residuals (a noisy stream's own level),
-#: the mean over the last RES_MEMORY accepted samples; the test starts after RES_WARM of them
+#: the mean over the last RES_MEMORY accepted samples; the test starts after RES_WARM of them,
+#: and a moving channel's estimates are WARMING_UP for its first RES_WARM checked samples (the
+#: drift of wrong rates builds up over them: at k = 0.05 the wrong sign gave valid estimates
+#: 120 % off before)
 RES_FACTOR = 10.0
 RES_MEMORY = 32
 RES_WARM = 12
 #: systematic disagreement (rates in other units, of the wrong sign or scale, biased or shifted
-#: in time): the leaky sum of the residuals (time constant DRIFT_TIME, reduced time), in which
-#: position noise telescopes, beyond DRIFT_TOL of the running range and DRIFT_FACTOR x their
-#: roughness: IMPLAUSIBLE. A rate error that moves C_L by a fraction f of its peak drifts by
-#: about f / 2.6 of the range (scale, bias and time shift alike, measured), so 0.02 flags rate
-#: errors worth about 5 % of C_L (0.1 left heave rates x0.9 valid, C_L 13 % off)
-DRIFT_TIME = 10.0
+#: in time): the leaky sum of the residuals, in which position noise telescopes, beyond
+#: DRIFT_TOL of the running range and DRIFT_FACTOR x their roughness: IMPLAUSIBLE. A rate
+#: error that moves C_L by a fraction f of its peak drifts by about f / 2.6 of the range
+#: (scale and time shift, measured; a bias by more), so 0.02 flags rate errors worth about 5 %
+#: of C_L (0.1 left heave rates x0.9 valid, C_L 13 % off). The sum's time constant is
+#: DRIFT_SCALE time scales of the motion, (range) / (2 max |given rate|) per channel (1/k
+#: for a sinusoid in reduced time: 10 at k = 0.4), so that a slow motion drifts as far as a
+#: fast one (fixed at 10, heave rates x0.9 were valid at k = 0.1, C_L 20 % off), within
+#: DRIFT_TIME_MIN (so that rates too large, as in deg/s, do not shorten it) and ENV_DECAY
+DRIFT_SCALE = 4.0
+DRIFT_TIME_MIN = 10.0
 DRIFT_TOL = 0.02
 DRIFT_FACTOR = 4.0
 #: ... each residual entering the sum clipped to this many times their running mean: a kink of
@@ -268,6 +276,7 @@ class StateSpaceStepper:
         self._outliers = 0                           # consecutive outliers
         self._env_lo: list[float] = []               # running range of q (rates given)
         self._env_hi: list[float] = []
+        self._env_r = [0.0, 0.0, 0.0]                #   and of |given rate|, per second
         self._t_env = 0.0
         self._res_mean = [0.0, 0.0, 0.0]             # running mean of the Hermite residuals
         self._rough = [0.0, 0.0, 0.0]                #   ... of their change, sample to sample
@@ -279,6 +288,7 @@ class StateSpaceStepper:
         self._wake_res: tuple | None = None          # this sample's residuals, for the wake
         self._still = [2, 2, 2]                      # channel still (see _envelope)
         self._n_res = 0
+        self._n_checked = 0                          # samples with a channel checked
         self._suspect = 0                            # IMPLAUSIBLE for that many samples more
         self._s = 0.0                                # reduced time since the first sample
         self._start: bool | None = None              # None: not classified; True: from rest
@@ -330,7 +340,7 @@ class StateSpaceStepper:
                 status |= _IMPLAUSIBLE
         self._complete = complete
         if given:                                    # the motion's range, for _rates_disagree
-            self._envelope(t, q, ts)
+            self._envelope(t, q, ts, rates)
         self.rates = r                               # du/dt, for the power
         self._acc = acc
         r = (r[0] * ts, r[1] * ts, r[2] * ts)          # u' = du/ds
@@ -365,8 +375,12 @@ class StateSpaceStepper:
         if not (abs(r[0]) <= rb[0] and abs(r[1]) <= rb[1] and abs(r[2]) <= rb[2]
                 and abs(a[0]) <= ab[0] and abs(a[1]) <= ab[1] and abs(a[2]) <= ab[2]):
             status |= _IMPLAUSIBLE                   # estimated derivative beyond its bound
-        if given and self._drifting:                 # the given rates are systematically wrong
-            status |= _IMPLAUSIBLE
+        if given:
+            if self._drifting:                       # the given rates are systematically wrong
+                status |= _IMPLAUSIBLE
+            elif self._n_checked < RES_WARM and min(self._still) < 2:
+                status |= _WARMING_UP                # ... or a moving channel's not watched
+                                                     # long enough to tell (the drift builds up)
         return out, status
 
     def _outlier_test(self, t, q, rates=None, accels=None, ts=1.0) -> None:
@@ -414,7 +428,8 @@ class StateSpaceStepper:
         sample by more than all of ``RATES_TOL`` of the motion's running range (``_envelope``),
         ``STEP_TOL`` sample steps, ``RES_FACTOR`` x the residuals' running mean and
         ``RATES_FLOOR`` of the bound: True (a glitch; nothing changed). For an accepted sample,
-        the leaky sum of the signed residuals (``DRIFT_TIME``) is the positions' drift from the
+        the leaky sum of the signed residuals (time constant ``DRIFT_SCALE`` times the motion's
+        time scale from the running range and largest rate) is the positions' drift from the
         integral of the rates; its held peak beyond ``DRIFT_TOL`` of the range, ``DRIFT_FACTOR``
         x the residuals' roughness and the floor means rates systematically wrong (units, sign,
         scale, bias, time shift): ``_drifting`` (the estimates are IMPLAUSIBLE), from the first
@@ -450,10 +465,13 @@ class StateSpaceStepper:
         # roughness (their change from sample to sample: noise, not a smooth systematic error)
         # and drift (their leaky sum: position noise telescopes, a scale error accumulates)
         self._n_res = n + 1
+        if res != _UNCHECKED:
+            self._n_checked += 1
         if n >= RES_WARM:                            # (checked channels: their residuals)
             self._wake_res = tuple(0.0 if e is None else e for e in res)
         w = 1.0 / min(n + 1, RES_MEMORY)
-        wd = min(1.0, h / (ts * DRIFT_TIME))
+        w_slow, w_fast = h / (ts * ENV_DECAY), min(1.0, h / (ts * DRIFT_TIME_MIN))
+        rm = self._env_r
         drift, peak, rough, last = self._drift, self._drift_peak, self._rough, self._res_last
         drifting: tuple[int, ...] = ()
         for m in range(3):
@@ -465,6 +483,10 @@ class StateSpaceStepper:
             last[m] = e
             c = DRIFT_CLIP * mean[m]
             e = c if e > c else (-c if e < -c else e)
+            # (decay per sample: h over DRIFT_SCALE time scales (hi - lo) / (2 max |rate|))
+            r1 = abs(rates[m])
+            wd = 2.0 * h * (r1 if r1 > rm[m] else rm[m]) / (DRIFT_SCALE * (hi[m] - lo[m]))
+            wd = w_fast if wd > w_fast else (w_slow if wd < w_slow else wd)
             d = drift[m] = drift[m] + e - wd * drift[m]
             d = abs(d)                               # its peak, held with the same decay (the
             p = peak[m] = d if d > peak[m] else peak[m] * (1.0 - wd)    # drift crosses zero)
@@ -574,11 +596,12 @@ class StateSpaceStepper:
                 W[2] = R / R[-1]
         return W
 
-    def _envelope(self, t, q, ts) -> None:
+    def _envelope(self, t, q, ts, rates) -> None:
         """Running range of q per channel, each bound relaxing toward q with the time constant
-        ``ENV_DECAY`` (reduced time): a motion that stops is forgotten over a few cycles; and
-        whether each channel is still (range within ``RATES_FLOOR`` of the bound) after q."""
-        lo, hi, still, fl = self._env_lo, self._env_hi, self._still, self._rfloor
+        ``ENV_DECAY`` (reduced time): a motion that stops is forgotten over a few cycles; the
+        running largest |given rate| relaxing alike; and whether each channel is still (range
+        within ``RATES_FLOOR`` of the bound) after q."""
+        lo, hi, rm, still, fl = self._env_lo, self._env_hi, self._env_r, self._still, self._rfloor
         if not lo:
             lo.extend(q)
             hi.extend(q)
@@ -590,6 +613,9 @@ class StateSpaceStepper:
             x = q[m]
             lo[m] = x if x < lo[m] else lo[m] + w * (x - lo[m])
             hi[m] = x if x > hi[m] else hi[m] + w * (x - hi[m])
+            x = abs(rates[m])
+            if x == x:                               # (NaN: not given)
+                rm[m] = x if x > rm[m] else rm[m] + w * (x - rm[m])
             # still: 2 (not checked); the sample after it moved: 1 (not checked either, a return
             # from a move of one sample); then 0 (checked)
             still[m] = 2 if hi[m] - lo[m] <= fl[m] else (still[m] - 1 if still[m] else 0)
@@ -718,6 +744,9 @@ def _curvature_allowance(nt, col, t) -> float:
         c = max(c, 2.0 * abs(s2 - s1) / (tc - ta))
     d = t - nt[-1]
     return 0.5 * c * d * (d + nt[-1] - nt[-2])
+
+
+_UNCHECKED = [None, None, None]
 
 
 def _has_nan(v) -> bool:
