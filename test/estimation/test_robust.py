@@ -1001,10 +1001,11 @@ def test_state_space_given_rates_check_keeps_kinks_and_noise(spc, give):
 @pytest.mark.parametrize("give", ["vel", "both"])
 @pytest.mark.parametrize("case", ["sign", "pitch_deg_per_s", "heave_x1.5", "heave_x0.5",
                                   "heave_x0.9", "heave_x1.1", "bias_10pct", "bias_5pct",
-                                  "half_step_early", "one_step_late"])
+                                  "half_step_early", "one_step_late", "backward_difference"])
 def test_state_space_systematically_wrong_given_rates_are_implausible(spc, give, case):
     """Given rates in other units, of the wrong sign or scale, with a bias or shifted in time
-    (a simulator's velocities half a step early, a filter's one step late): each sample may
+    (a simulator's velocities half a step early, a filter's one step late; the backward
+    difference of the positions, as a semi-implicit Euler simulator's velocity): each sample may
     pass the glitch test, but the positions drift from the integral of the rates (the leaky
     sum of the residuals, in which position noise telescopes): IMPLAUSIBLE. No valid estimate
     is more than 5 % of the clean C_L peak off. Before: all valid, C_L up to 10x the peak off
@@ -1015,8 +1016,14 @@ def test_state_space_systematically_wrong_given_rates_are_implausible(spc, give,
           "heave_x1.5": dict(scale=(1.5, 1.0)), "heave_x0.5": dict(scale=(0.5, 1.0)),
           "heave_x0.9": dict(scale=(0.9, 1.0)), "heave_x1.1": dict(scale=(1.1, 1.0)),
           "bias_10pct": dict(bias=0.1), "bias_5pct": dict(bias=0.05),
-          "half_step_early": dict(shift=0.5), "one_step_late": dict(shift=-1.0)}[case]
+          "half_step_early": dict(shift=0.5), "one_step_late": dict(shift=-1.0),
+          "backward_difference": {}}[case]
     n_cycles = 3 if spc == 1000 else 10
+    if case == "backward_difference":
+        dt = PERIOD / spc
+        kw["over"] = {i: dict(rates=tuple((a - b) / dt for a, b in zip(kin(i * dt)[0],
+                                                                          kin((i - 1) * dt)[0])))
+                      for i in range(n_cycles * spc)}
     clean = given_rates_run(spc, give, n_cycles)
     peak = max(abs(e.CL) for e in clean[-spc:])
     out = given_rates_run(spc, give, n_cycles, **kw)
