@@ -495,3 +495,44 @@ def test_bag_without_kinematics(bad_inputs):
     assert rc == 1, (rc, err)
     assert "Traceback" not in err
     assert "no WingKinematics or JointState messages" in err
+
+
+def test_drifting_given_rates_are_named_and_use_input_rates_false_mends_them(capsys, tmp_path):
+    """A bag whose heave rates are 1.5x the derivative of its heave: the state-space replay
+    reports no complete cycle and names the heave rate (``rates_drifting``, and a line of the
+    summary); with ``use_input_rates: false`` in the parameter file the same bag gives the
+    cycles of the bag with no rates, to the bit."""
+    from rclpy.serialization import serialize_message
+    from ullt_ros.core.kinematics import Kinematics
+    from ullt_ros.formats.recording import BagWriter
+    from ullt_ros.ros.kinematics_sim import kinematics_msg
+    kin = Kinematics.sinusoid(K * 2 * U / CHORD / (2 * math.pi), heave=H0)
+    bags = {}
+    for name, scale in (("wrong", 1.5), ("none", None)):
+        bags[name] = path = tmp_path / name
+        w = BagWriter(str(path))
+        w.add_topic("/wk", "ullt_msgs/msg/WingKinematics")
+        for n in range(int(5 * RATE)):
+            ns = 1_700_000_000 * 10**9 + int(round(n * 1e9 / RATE))
+            q, qd, _ = kin.sample(n / RATE)
+            rates = None if scale is None else tuple(scale * v for v in qd)
+            w.write("/wk", serialize_message(kinematics_msg(ns, q, rates, speed=U)), ns)
+        w.close()
+        assert w.ok, w.error
+    doc = {"/**/loads_node": {"ros__parameters": {"estimator_mode": "state_space",
+                                                  "use_input_rates": False}}}
+    ignore = tmp_path / "ignore_rates.yaml"
+    ignore.write_text(yaml.safe_dump(doc))
+    common = ["--mode", "state_space", "--no-rrd", "--no-bag", "--no-figures"]
+    runs = {}
+    for key, bag, extra in (("wrong", bags["wrong"], []), ("none", bags["none"], []),
+                            ("ignored", bags["wrong"], ["--params-file", ignore])):
+        code, out, err = _main([bag, *common, *extra, "-o", tmp_path / f"o_{key}"], capsys)
+        assert code == 0, err
+        runs[key] = (out, json.loads((tmp_path / f"o_{key}" / "summary.json").read_text()))
+    out, s = runs["wrong"]
+    assert not s["cycles"] and s["rates_drifting"]["heave"] > 0.5 * s["samples"], s
+    assert "IMPLAUSIBLE with drifting rates: heave" in out and "use_input_rates" in out, out
+    (_, ref), (out, s) = runs["none"], runs["ignored"]
+    assert ref["cycles"] and s["cycles"] == ref["cycles"] and not s["rates_drifting"]
+    assert "IMPLAUSIBLE with drifting rates" not in out

@@ -24,12 +24,14 @@ import yaml
 from ullt_ros.ros import params as P
 from ullt_ros.core.conventions import CONVENTIONS
 from ullt_ros.estimation.estimator import MODES, LoadEstimator, RejectedSample
+from ullt_ros.estimation.outputs import Status
 from ullt_ros.estimation.source import SourceLock
 from ullt_ros.formats.bag_reader import BagReadError, read_bag, reindex
 from ullt_ros.formats.figures import write_figures
 from ullt_ros.formats.messages import (JOINT_STATE_TYPE, KINEMATICS_TYPE, LOADS_TYPE, MODEL_TYPE,
                                        joint_state_sample, kinematics_sample_cdr, model_bytes)
 from ullt_ros.pipeline import LoadsPipeline
+from ullt_ros.ros.diagnostics import rates_drift_message
 from ullt_ros.cli.solve import _Parser, _positive
 
 __all__ = ["replay", "summarize", "main", "STAGES"]
@@ -68,6 +70,7 @@ def _params_from_file(path: str | None) -> dict:
 
 #: the result columns kept per sample (q0..q2: heave/cbar, pitch, flap) and the samples moved
 #: into their table at a time
+_IMPLAUSIBLE = int(Status.IMPLAUSIBLE)
 _COLUMNS = ("t", "CL", "CM", "CT", "CP", "lift", "moment", "speed", "status", "lev", "q0", "q1",
             "q2")
 _BLOCK = 4096
@@ -124,6 +127,7 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
     rows: list[tuple] = []
     lesp = np.full((n, n_st), np.nan)
     rejected: dict = {}
+    drifting: dict = {}                           # channel -> samples its given rates drifted
     source = SourceLock(values["input_sources"])
     t0 = None
     used = 0
@@ -158,6 +162,9 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
             rejected["undecodable"] = rejected.get("undecodable", 0) + 1
             continue
         e = out.estimate
+        if e.status & _IMPLAUSIBLE:
+            for channel in est.rates_drifting:
+                drifting[channel] = drifting.get(channel, 0) + 1
         j = used
         used += 1
         rows.append((e.t, e.CL, e.CM, e.CT, e.CP, e.lift, e.moment, e.speed, e.status,
@@ -196,7 +203,7 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
     col = dict(zip(_COLUMNS, table[:used].T.copy()))
     q = np.column_stack([col.pop("q0"), col.pop("q1"), col.pop("q2")])
     col.update(lev=col["lev"].astype(bool), status=col["status"].astype(np.int32))
-    result = dict(col, lesp=lesp[:used], q=q, rejected=rejected,
+    result = dict(col, lesp=lesp[:used], q=q, rejected=rejected, rates_drifting=drifting,
                   input_messages=n, source="JointState" if use_js else "WingKinematics",
                   model_build_seconds=build_seconds, loop_seconds=loop_seconds,
                   outputs_seconds=outputs_seconds,
@@ -227,6 +234,7 @@ def summarize(res: dict, est: LoadEstimator) -> dict:
     t, valid = res["t"], res["status"] == 0
     out = {"samples": int(t.size), "input_messages": res["input_messages"],
            "source": res["source"], "rejected": res["rejected"],
+           "rates_drifting": res.get("rates_drifting", {}),
            "valid_samples": int(valid.sum()), "estimator_mode": est.config.mode,
            "wing": est.wing.describe(), "lesp_critical": est.config.lesp_critical,
            "stations": [float(s) for s in est.table.stations], "conventions": CONVENTIONS,
@@ -290,6 +298,10 @@ def format_summary(s: dict) -> str:
              f"{s['wing']['planform']} AR {s['wing']['aspect_ratio']:g}"]
     if s["rejected"]:
         lines.append("  rejected: " + ", ".join(f"{k} {v}" for k, v in s["rejected"].items()))
+    drift = s.get("rates_drifting")
+    if drift:
+        lines.append("  IMPLAUSIBLE with drifting rates: " + ", ".join(
+            f"{k} {v} samples" for k, v in drift.items()) + "; " + rates_drift_message(drift))
     if s["cycles"]:
         lines.append(f"  times from the first sample (stamp {s['t_start']:.3f} s); phases relative "
                      f"to the dominant kinematic channel")
