@@ -234,6 +234,9 @@ def test_wagner_step_rates_given_zero():
     err = np.abs(ratio[m] - jones_phi(s[m]))
     assert err.max() < 0.02, \
         f"max |CL/(2 pi a) - phi| = {err.max():.4f} at s = {s[m][err.argmax()]}"
+    # valid throughout, the step's first instants too: a still channel's move from rest is not
+    # the rates test's to hold back, and a channel that does not move cannot drift
+    assert np.isfinite(ratio).all(), s[~np.isfinite(ratio)][:5]
 
 
 # ============================================================ 3. steady limit

@@ -1032,52 +1032,65 @@ def test_state_space_systematically_wrong_given_rates_are_implausible(spc, give,
     assert max(off, default=0.0) < 0.05, (len(off), max(off))
     assert all(isinstance(a, RejectedSample) or not a.valid or b.valid
                for a, b in zip(out, clean))        # (and none valid where the clean run is not)
+    assert all(e.valid for e in clean[-spc:])      # (the clean run is valid: a test of them)
 
 
+@pytest.mark.parametrize("spc", [20, 33])
 @pytest.mark.parametrize("k", [0.05, 0.1, 2.0])
-@pytest.mark.parametrize("case", ["sign", "heave_x0.9", "one_step_late"])
-def test_state_space_wrong_given_rates_are_implausible_at_every_frequency(k, case, monkeypatch):
-    """The same motion at other reduced frequencies, 33 samples a cycle, rates given: the
-    drift's time constant follows the motion's time scale (range / 2 max |rate|), so that
-    slow motions drift as far as fast ones, and a moving channel's first RES_WARM checked
-    samples are not valid (the drift builds up over them). No valid estimate is 5 % of the
-    clean C_L peak off. Before, with the time constant fixed at 10: heave rates x0.9 valid
-    with C_L 20 % off at k = 0.1 (55 of 190), and the wrong sign 120 % off in the first valid
-    samples at k = 0.05."""
+@pytest.mark.parametrize("case", ["sign", "heave_x0.9", "one_step_late", "pitch_deg_per_s"])
+def test_state_space_wrong_given_rates_are_implausible_at_every_frequency(k, case, spc,
+                                                                         monkeypatch):
+    """The same motion at other reduced frequencies, 20 and 33 samples a cycle, rates given:
+    the drift's time constant follows the motion's time scale (range / 2 max speed, the speed
+    the smaller of the given rates' and the positions': pitch rates in deg/s do not shorten
+    it), so that slow motions drift as far as fast ones, and a moving channel is WARMING_UP
+    until the test
+    has watched it move for RES_WARM checks (the drift builds up over them). No valid
+    estimate is 5 % of the clean C_L peak off. Before, with the time constant fixed at 10:
+    heave rates x0.9 valid with C_L 20 % off at k = 0.1 (55 of 190), and the wrong sign 120 %
+    off in the first valid samples at k = 0.05; with the time scale from the given rates
+    alone, pitch rates in deg/s 37 of 183 valid, 1258 % off (k = 0.1, 20 a cycle)."""
     omega = 2 * U * k / CHORD
     monkeypatch.setattr(sys.modules[__name__], "OMEGA", omega)
     monkeypatch.setattr(sys.modules[__name__], "PERIOD", 2 * math.pi / omega)
     kw = {"sign": dict(scale=(-1.0, -1.0)), "heave_x0.9": dict(scale=(0.9, 1.0)),
-          "one_step_late": dict(shift=-1.0)}[case]
-    clean = given_rates_run(33, "vel", 6)
-    peak = max(abs(e.CL) for e in clean[-33:])
-    out = given_rates_run(33, "vel", 6, **kw)
+          "one_step_late": dict(shift=-1.0),
+          "pitch_deg_per_s": dict(scale=(1.0, 180 / math.pi))}[case]
+    clean = given_rates_run(spc, "vel", 6)
+    peak = max(abs(e.CL) for e in clean[-spc:])
+    out = given_rates_run(spc, "vel", 6, **kw)
     off = [abs(a.CL - b.CL) / peak for a, b in zip(out, clean)
            if not isinstance(a, RejectedSample) and a.valid and b.valid]
     assert max(off, default=0.0) < 0.05, (len(off), max(off))
-    assert all(e.valid for e in clean[-2 * 33:])               # (the clean run is valid)
+    assert all(e.valid for e in clean[-2 * spc:])              # (the clean run is valid)
 
 
 def test_state_space_names_the_channels_whose_given_rates_drift():
     """rates_drifting names the channel whose positions drift from its given rates while its
-    estimates are IMPLAUSIBLE for it (heave rates x1.5, pitch rates right), and nothing once
-    the rates are no longer given, for the clean rates, or in harmonic mode."""
-    for mode in MODES:
-        est = make(mode)
-        drifts = []
-        for i, t in enumerate(clean_times(10 * SPC)):
+    estimates are IMPLAUSIBLE for it (heave rates x1.5, pitch rates right), nothing for the
+    clean rates or in harmonic mode, and nothing once rates come back right after samples
+    without any: what the test learnt of the wrong ones is forgotten (before, 52 of the 198
+    samples after their return were IMPLAUSIBLE, `heave` still named)."""
+    def run(mode, scale, n_wrong, n_none, n_cycles=16):
+        est, out = make(mode), []
+        for i, t in enumerate(clean_times(n_cycles * SPC)):
             q, r, _ = kin(t, "vel")
-            if mode == "state_space" and i < 8 * SPC:
-                r = (1.5 * r[0], r[1], r[2])
-            e = est.push(Sample(round(t * 1e9), *q, rates=None if i >= 9 * SPC else r))
-            drifts.append((est.rates_drifting, e.valid))
-        if mode == "harmonic":
-            assert all(d == () for d, _ in drifts)
-            continue
-        wrong = drifts[2 * SPC:8 * SPC]
-        assert all(d == ("heave",) and not v for d, v in wrong)
-        assert all(d == () for d, _ in drifts[9 * SPC:]) and drifts[-1][1]
-        assert {d for d, _ in drifts[:8 * SPC]} <= {(), ("heave",)}
+            if i < n_wrong:
+                r = (scale * r[0], r[1], r[2])
+            rates = None if n_wrong <= i < n_wrong + n_none else r
+            out.append((est.push(Sample(round(t * 1e9), *q, rates=rates)), est.rates_drifting))
+        return out
+    for mode in MODES:
+        for e, d in run(mode, 1.0, 0, 0):
+            assert d == () and (e.valid or not e.status & Status.IMPLAUSIBLE), (mode, e.status)
+    assert all(d == () for _, d in run("harmonic", 1.5, 4 * SPC, 0))
+    out = run("state_space", 1.5, 4 * SPC, 10 * SPC)
+    wrong = out[2 * SPC:4 * SPC]
+    assert all(d == ("heave",) and not e.valid for e, d in wrong)
+    assert {d for _, d in out[:4 * SPC]} <= {(), ("heave",)}
+    back = out[14 * SPC:]
+    assert all(d == () for _, d in back)
+    assert all(e.valid for e, _ in back[ss.RES_WARM + 2:]), [int(e.status) for e, _ in back]
 
 
 def test_use_input_rates_false_estimates_them_from_the_positions():

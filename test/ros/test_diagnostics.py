@@ -85,3 +85,6 @@ def test_given_rates_that_drift_from_the_positions_are_named():
     assert "given heave and pitch rates:" in msg and kv["rates_drifting"] == "heave,pitch"
     _, msg, kv = build_status(_window({}, {"received": 100, "published": 100}))
     assert "integral" not in msg and kv["rates_drifting"] == "none"
+    # the estimator's last state, with no input since: STALE, not a drift
+    level, msg, kv = build_status(_window(c, c, rates_drifting=("heave",)))
+    assert level == STALE and "integral" not in msg and kv["rates_drifting"] == "none"

@@ -68,9 +68,10 @@ def _params_from_file(path: str | None) -> dict:
     return values
 
 
+_IMPLAUSIBLE = int(Status.IMPLAUSIBLE)
+
 #: the result columns kept per sample (q0..q2: heave/cbar, pitch, flap) and the samples moved
 #: into their table at a time
-_IMPLAUSIBLE = int(Status.IMPLAUSIBLE)
 _COLUMNS = ("t", "CL", "CM", "CT", "CP", "lift", "moment", "speed", "status", "lev", "q0", "q1",
             "q2")
 _BLOCK = 4096

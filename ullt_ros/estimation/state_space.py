@@ -107,30 +107,30 @@ ENV_DECAY = 100.0
 STEP_TOL = 1.5
 #: ... or than this many times the running mean of the residuals (a noisy stream's own level),
 #: the mean over the last RES_MEMORY accepted samples; the test starts after RES_WARM of them,
-#: and a moving channel's estimates are WARMING_UP for its first RES_WARM checked samples (the
-#: drift of wrong rates builds up over them: at k = 0.05 the wrong sign gave valid estimates
-#: 120 % off before)
+#: and a channel is WARMING_UP until the test has watched it move for RES_WARM samples (the
+#: drift of wrong rates builds up over them)
 RES_FACTOR = 10.0
 RES_MEMORY = 32
 RES_WARM = 12
 #: systematic disagreement (rates in other units, of the wrong sign or scale, biased or shifted
 #: in time): the leaky sum of the residuals, in which position noise telescopes, beyond
-#: DRIFT_TOL of the running range and DRIFT_FACTOR x their roughness: IMPLAUSIBLE. A rate
-#: error that moves C_L by a fraction f of its peak drifts by about f / 2.6 of the range
-#: (scale and time shift, measured; a bias by more), so 0.02 flags rate errors worth about 5 %
-#: of C_L (0.1 left heave rates x0.9 valid, C_L 13 % off). The sum's time constant is
-#: DRIFT_SCALE time scales of the motion, (range) / (2 max |given rate|) per channel (1/k
-#: for a sinusoid in reduced time: 10 at k = 0.4), so that a slow motion drifts as far as a
-#: fast one (fixed at 10, heave rates x0.9 were valid at k = 0.1, C_L 20 % off), within
-#: DRIFT_TIME_MIN (so that rates too large, as in deg/s, do not shorten it) and ENV_DECAY
+#: DRIFT_TOL of the running range and DRIFT_FACTOR x their roughness: IMPLAUSIBLE. A scale or
+#: time-shift error that moves C_L by a fraction F of its peak drifts by about F / 2.6 of the
+#: range, so 0.02 flags those worth more than about 5 % of C_L (docs/estimation.md §5.3). The
+#: sum's time constant is DRIFT_SCALE time scales of the motion, range / (2 max speed) per
+#: channel, the speed the smaller of the largest given rate and position change per second
+#: (neither rates too large, as in deg/s, nor position noise shortens it; 1/k for a sinusoid
+#: in reduced time: 10 at k = 0.4), so that a slow motion drifts as far as a fast one; never
+#: below DRIFT_TIME_MIN nor above ENV_DECAY
 DRIFT_SCALE = 4.0
 DRIFT_TIME_MIN = 10.0
 DRIFT_TOL = 0.02
 DRIFT_FACTOR = 4.0
-#: ... each residual entering the sum clipped to this many times their running mean: a kink of
-#: the motion misses in one sample of many (a triangle wave's reversal: up to 2 / (samples a
-#: cycle) of the range, which the sum would hold) and adds little, a systematic error misses
-#: in every sample and is not clipped (a sinusoid's residuals peak at pi/2 x their mean)
+#: ... each residual entering the sum clipped to this many times the larger of the residuals'
+#: running mean and the last residual: a kink of the motion misses in one sample of many (a
+#: triangle wave's reversal: up to 2 / (samples a cycle) of the range, which the sum would
+#: hold) and adds little; a systematic error misses in every sample and is not clipped from
+#: its second sample on (a sinusoid's residuals peak at pi/2 x their mean)
 DRIFT_CLIP = 3.0
 #: that many outliers in a row are a real jump of the motion: resynchronise on it
 SPIKE_CONFIRM = 3
@@ -274,21 +274,9 @@ class StateSpaceStepper:
         self._acc = (0.0, 0.0, 0.0)
         self._complete = False                       # the last sample's derivatives were
         self._outliers = 0                           # consecutive outliers
-        self._env_lo: list[float] = []               # running range of q (rates given)
-        self._env_hi: list[float] = []
-        self._env_r = [0.0, 0.0, 0.0]                #   and of |given rate|, per second
-        self._t_env = 0.0
-        self._res_mean = [0.0, 0.0, 0.0]             # running mean of the Hermite residuals
-        self._rough = [0.0, 0.0, 0.0]                #   ... of their change, sample to sample
-        self._res_last = [0.0, 0.0, 0.0]
-        self._drift = [0.0, 0.0, 0.0]                #   their leaky sum
-        self._drift_peak = [0.0, 0.0, 0.0]           #   and its held peak
-        self._drifting: tuple[int, ...] = ()         # channels whose rates disagree
-        self._given = False                          # the last sample gave rates
+        self._given = False                          # the last accepted sample gave rates
         self._wake_res: tuple | None = None          # this sample's residuals, for the wake
-        self._still = [2, 2, 2]                      # channel still (see _envelope)
-        self._n_res = 0
-        self._n_checked = 0                          # samples with a channel checked
+        self._reset_rates_check()
         self._suspect = 0                            # IMPLAUSIBLE for that many samples more
         self._s = 0.0                                # reduced time since the first sample
         self._start: bool | None = None              # None: not classified; True: from rest
@@ -297,6 +285,26 @@ class StateSpaceStepper:
         self._lo: Any = None
         self._hi: Any = None
         self._rmax = np.zeros(3)
+
+    def _reset_rates_check(self) -> None:
+        """The positions-against-rates test's state (``_rates_disagree``): at a reset, and when
+        rates come back after samples without (what was learnt of them is stale)."""
+        self._env_lo: list[float] = []               # running range of q (rates given)
+        self._env_hi: list[float] = []
+        self._env_r = [0.0, 0.0, 0.0]                #   the largest |given rate| [1/s]
+        self._env_v = [0.0, 0.0, 0.0]                #   and |q change| / dt
+        self._q_env: Any = None
+        self._t_env = 0.0
+        self._res_mean = [0.0, 0.0, 0.0]             # running mean of the Hermite residuals
+        self._rough = [0.0, 0.0, 0.0]                #   ... of their change, sample to sample
+        self._res_last = [0.0, 0.0, 0.0]
+        self._drift = [0.0, 0.0, 0.0]                #   their leaky sum
+        self._drift_peak = [0.0, 0.0, 0.0]           #   and its held peak
+        self._drifting: tuple[int, ...] = ()         # channels whose rates disagree
+        self._still = [2, 2, 2]                      # channel still (see _envelope)
+        self._n_res = 0
+        self._n_moving = [0, 0, 0]                   # checked samples that moved, per channel
+        self._moving = [False, False, False]         #   and whether the last one did
 
     @property
     def locked(self) -> bool:
@@ -321,9 +329,11 @@ class StateSpaceStepper:
                                        or rates[2] == rates[2])      # some rate not NaN
         ts = self.cbar / (2.0 * U)                   # d/ds = ts d/dt, s = 2 U t / cbar
         self._wake_res = None
-        self._given = given
+        if given and not self._given and self._env_lo:
+            self._reset_rates_check()                # rates back after samples without
         if self._prev is not None and self._complete:
             self._outlier_test(t, q, rates if given else None, accels, ts)
+        self._given = given
         self._push_node(t, q, rates, max(CLUSTER_FRACTION * dt_ref, CLUSTER_DS * ts))
         r, acc = rates, accels
         complete = True
@@ -378,10 +388,23 @@ class StateSpaceStepper:
         if given:
             if self._drifting:                       # the given rates are systematically wrong
                 status |= _IMPLAUSIBLE
-            elif self._n_checked < RES_WARM and min(self._still) < 2:
-                status |= _WARMING_UP                # ... or a moving channel's not watched
-                                                     # long enough to tell (the drift builds up)
+            elif self._young(rates):                 # ... or not watched long enough to tell
+                status |= _WARMING_UP
         return out, status
+
+    def _young(self, rates) -> bool:
+        """A channel whose rate is given moves, but the test has not yet watched it move for
+        ``RES_WARM`` checks (a drift of wrong rates builds up over the samples in which the
+        channel moves), or has not run at all yet (the first samples of a stream under way).
+        A still channel's move from rest, such as a step, is not the rates test's, and a
+        channel that does not move cannot drift."""
+        n, mv, still = self._n_moving, self._moving, self._still
+        first = not self._n_res
+        for m in range(3):
+            if rates[m] == rates[m] and (first and still[m] < 2
+                                         or n[m] < RES_WARM and mv[m] and not still[m]):
+                return True
+        return False
 
     def _outlier_test(self, t, q, rates=None, accels=None, ts=1.0) -> None:
         """Raise ``RejectedSample("outlier")`` if q is farther from the linear extrapolation of
@@ -428,16 +451,14 @@ class StateSpaceStepper:
         sample by more than all of ``RATES_TOL`` of the motion's running range (``_envelope``),
         ``STEP_TOL`` sample steps, ``RES_FACTOR`` x the residuals' running mean and
         ``RATES_FLOOR`` of the bound: True (a glitch; nothing changed). For an accepted sample,
-        the leaky sum of the signed residuals (time constant ``DRIFT_SCALE`` times the motion's
-        time scale from the running range and largest rate) is the positions' drift from the
-        integral of the rates; its held peak beyond ``DRIFT_TOL`` of the range, ``DRIFT_FACTOR``
-        x the residuals' roughness and the floor means rates systematically wrong (units, sign,
-        scale, bias, time shift): ``_drifting`` (the estimates are IMPLAUSIBLE), from the first
-        residual on (not only after RES_WARM of them: at 20 samples a cycle the first cycle
-        was valid with such rates); each residual enters the sum clipped to ``DRIFT_CLIP`` x
-        their running mean (a kink's one miss adds little). A channel still at the last sample
-        (range within the floor), or at the one before, is not checked: its move from rest,
-        such as a step, is the linear test's."""
+        the leaky sum of the signed residuals (each clipped to ``DRIFT_CLIP`` x the larger of
+        their mean and the last; time constant ``DRIFT_SCALE`` motion time scales) is the
+        positions' drift from the integral of the rates; its held peak beyond ``DRIFT_TOL`` of
+        the range, ``DRIFT_FACTOR`` x the residuals' roughness and the floor means rates
+        systematically wrong (units, sign, scale, bias, time shift): ``_drifting`` (the
+        estimates are IMPLAUSIBLE), from the first residual on. A channel still at the last
+        sample (range within the floor), or at the one before, is not checked: its move from
+        rest, such as a step, is the linear test's."""
         lo, hi = self._env_lo, self._env_hi
         if not lo:                                   # (the first sample with rates)
             return False
@@ -465,33 +486,38 @@ class StateSpaceStepper:
         # roughness (their change from sample to sample: noise, not a smooth systematic error)
         # and drift (their leaky sum: position noise telescopes, a scale error accumulates)
         self._n_res = n + 1
-        if res != _UNCHECKED:
-            self._n_checked += 1
         if n >= RES_WARM:                            # (checked channels: their residuals)
             self._wake_res = tuple(0.0 if e is None else e for e in res)
         w = 1.0 / min(n + 1, RES_MEMORY)
-        w_slow, w_fast = h / (ts * ENV_DECAY), min(1.0, h / (ts * DRIFT_TIME_MIN))
-        rm = self._env_r
+        # the sum's decay per sample: h over DRIFT_SCALE time scales (hi - lo) / (2 max speed),
+        # within h / DRIFT_TIME_MIN and h / ENV_DECAY (reduced time)
+        w_slow, w_fast, k_r = h / (ts * ENV_DECAY), min(1.0, h / (ts * DRIFT_TIME_MIN)), \
+            2.0 * h / DRIFT_SCALE
+        rm, vm, n_mv, moving = self._env_r, self._env_v, self._n_moving, self._moving
         drift, peak, rough, last = self._drift, self._drift_peak, self._rough, self._res_last
         drifting: tuple[int, ...] = ()
         for m in range(3):
             e = res[m]
             if e is None:
                 continue
+            span = hi[m] - lo[m]
+            mv = moving[m] = abs(q[m] - q0[m]) > fl[m]
+            if mv:
+                n_mv[m] += 1
+            c = abs(last[m])                         # clip: to DRIFT_CLIP x the larger of the
+            c = DRIFT_CLIP * (c if c > mean[m] else mean[m])    # mean before and the last one
             mean[m] += w * (abs(e) - mean[m])
             rough[m] += w * (abs(e - last[m]) - rough[m])
             last[m] = e
-            c = DRIFT_CLIP * mean[m]
             e = c if e > c else (-c if e < -c else e)
-            # (decay per sample: h over DRIFT_SCALE time scales (hi - lo) / (2 max |rate|))
-            r1 = abs(rates[m])
-            wd = 2.0 * h * (r1 if r1 > rm[m] else rm[m]) / (DRIFT_SCALE * (hi[m] - lo[m]))
+            # (the motion's speed: the smaller of the largest given rate and position change
+            # per second, so that neither rates too large nor position noise shortens it)
+            wd = k_r * (rm[m] if rm[m] < vm[m] else vm[m]) / span
             wd = w_fast if wd > w_fast else (w_slow if wd < w_slow else wd)
             d = drift[m] = drift[m] + e - wd * drift[m]
             d = abs(d)                               # its peak, held with the same decay (the
             p = peak[m] = d if d > peak[m] else peak[m] * (1.0 - wd)    # drift crosses zero)
-            if not (p <= DRIFT_TOL * (hi[m] - lo[m]) or p <= fl[m]
-                    or p <= DRIFT_FACTOR * rough[m]):
+            if not (p <= DRIFT_TOL * span or p <= fl[m] or p <= DRIFT_FACTOR * rough[m]):
                 drifting += (m,)
         self._drifting = drifting
         return False
@@ -599,20 +625,26 @@ class StateSpaceStepper:
     def _envelope(self, t, q, ts, rates) -> None:
         """Running range of q per channel, each bound relaxing toward q with the time constant
         ``ENV_DECAY`` (reduced time): a motion that stops is forgotten over a few cycles; the
-        running largest |given rate| relaxing alike; and whether each channel is still (range
-        within ``RATES_FLOOR`` of the bound) after q."""
-        lo, hi, rm, still, fl = self._env_lo, self._env_hi, self._env_r, self._still, self._rfloor
+        running largest |given rate| and |change of q| per second, relaxing alike; and whether
+        each channel is still (range within ``RATES_FLOOR`` of the bound) after q."""
+        lo, hi, still, fl = self._env_lo, self._env_hi, self._still, self._rfloor
+        q0 = self._q_env
+        self._q_env = q
         if not lo:
             lo.extend(q)
             hi.extend(q)
             self._t_env = t
             return
-        w = min(1.0, (t - self._t_env) / (ts * ENV_DECAY))
+        dt = t - self._t_env
+        w = min(1.0, dt / (ts * ENV_DECAY))
         self._t_env = t
+        rm, vm = self._env_r, self._env_v
         for m in range(3):
             x = q[m]
             lo[m] = x if x < lo[m] else lo[m] + w * (x - lo[m])
             hi[m] = x if x > hi[m] else hi[m] + w * (x - hi[m])
+            v = abs(x - q0[m]) / dt
+            vm[m] = v if v > vm[m] else vm[m] + w * (v - vm[m])
             x = abs(rates[m])
             if x == x:                               # (NaN: not given)
                 rm[m] = x if x > rm[m] else rm[m] + w * (x - rm[m])
@@ -744,9 +776,6 @@ def _curvature_allowance(nt, col, t) -> float:
         c = max(c, 2.0 * abs(s2 - s1) / (tc - ta))
     d = t - nt[-1]
     return 0.5 * c * d * (d + nt[-1] - nt[-2])
-
-
-_UNCHECKED = [None, None, None]
 
 
 def _has_nan(v) -> bool:

@@ -490,7 +490,7 @@ class LoadsNode(Node):
             dt = np.diff(np.array(self._stamps, dtype=np.int64))
             gaps = int(np.sum(dt > 1.5 * np.median(dt)))
         drift = est.rates_drifting if est is not None else ()
-        if drift:
+        if drift and self.counts["received"] > self._diag_prev["received"]:
             self._throttled("rates_drifting", lambda: D.rates_drift_message(drift))
         inputs = [self.topics["kinematics"]] + ([self.topics["joint_states"]]
                                                 if self.topics["joint_states"] else [])

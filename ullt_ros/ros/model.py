@@ -13,12 +13,7 @@ __all__ = ["ModelHolder"]
 
 def flow_config(config: EstimatorConfig, values: dict) -> EstimatorConfig:
     """``config`` with the flow parameters of ``values`` (no rebuild needed for these)."""
-    return dataclasses.replace(config, density=float(values["density"]),
-                               speed=float(values["default_speed"]),
-                               min_speed=max(float(values["min_speed"]), 1e-12),
-                               lesp_critical=float(values["lesp_critical"]),
-                               lesp_limited_suction=bool(values["lesp_limited_suction"]),
-                               use_input_rates=bool(values["use_input_rates"]))
+    return dataclasses.replace(config, **P.flow_settings(values))
 
 
 class ModelHolder:

@@ -254,16 +254,21 @@ def wrench_frame(values: dict) -> WrenchFrame:
     return WrenchFrame(values["wrench_frame_id"], (x, y, z))
 
 
+def flow_settings(values: dict) -> dict:
+    """The ``EstimatorConfig`` fields of the flow parameters (applied without a rebuild)."""
+    return dict(density=float(values["density"]), speed=float(values["default_speed"]),
+                min_speed=max(float(values["min_speed"]), 1e-12),
+                lesp_critical=float(values["lesp_critical"]),
+                lesp_limited_suction=bool(values["lesp_limited_suction"]),
+                use_input_rates=bool(values["use_input_rates"]))
+
+
 def estimator_config(values: dict) -> EstimatorConfig:
     bounds: dict = {k: float(values[k]) for k in _BOUNDS}
     return EstimatorConfig(
-        build_wing(values), density=float(values["density"]),
-        speed=float(values["default_speed"]), pivot=float(values["pitch_pivot"]),
-        xm=float(values["moment_reference"]), lesp_critical=float(values["lesp_critical"]),
+        build_wing(values), pivot=float(values["pitch_pivot"]),
+        xm=float(values["moment_reference"]),
         n_stations=int(values["n_stations"]), mode=values["estimator_mode"],
         n_harmonics=int(values["n_harmonics"]), window_cycles=float(values["window_cycles"]),
-        k_max=float(values["k_max"]), min_speed=max(float(values["min_speed"]), 1e-12),
-        lesp_limited_suction=bool(values["lesp_limited_suction"]),
-        **bounds,
-        max_gap=float(values["max_gap"]) or None,
-        use_input_rates=bool(values["use_input_rates"]))
+        k_max=float(values["k_max"]), **flow_settings(values), **bounds,
+        max_gap=float(values["max_gap"]) or None)
