@@ -7,7 +7,8 @@ and pitch 5 deg (phase 1 rad), 10 cycles (3 at 1000 samples a cycle), the rates 
 the positions are exact. A row gives, per fault, the estimates left valid (of those valid in
 the clean run) and the worst of them, |C_L - clean C_L| in % of the clean C_L peak: a valid
 estimate that far off is what the positions-against-rates test (docs/estimation.md §5.3) is
-there to prevent. A "drift 1e300" row is the same with the drift test off.
+there to prevent. The "drift 1e300" rows are the same with the drift tolerance at 1e300 (the
+per-sample test and the warm-up still on).
 """
 import argparse
 import math
@@ -62,13 +63,13 @@ def run(parts, k, spc, give, fault=None):
 
 def row(parts, k, spc, give):
     clean = run(parts, k, spc, give)
-    peak = max(abs(e.CL) for e in clean[-spc:])
-    n_clean = sum(e.valid for e in clean)
+    peak = max(abs(e.CL) for e in clean[-spc:] if e is not None)
+    n_clean = sum(e is not None and e.valid for e in clean)
     cells = []
     for fault in FAULTS.values():
         out = run(parts, k, spc, give, fault)
         off = [abs(a.CL - b.CL) / peak for a, b in zip(out, clean)
-               if a is not None and a.valid and b.valid]
+               if a is not None and b is not None and a.valid and b.valid]
         cells.append(f"{len(off):5d}/{n_clean:<5d}{100 * max(off, default=0.0):5.1f}%")
     return cells
 
@@ -93,7 +94,7 @@ def main():
     tol = ss.DRIFT_TOL
     ss.DRIFT_TOL = 1e300
     try:
-        print("drift 1e300 (the drift test off), k 0.4, vel:")
+        print("drift 1e300 (the drift tolerance off), k 0.4, vel:")
         for spc in args.spc:
             print(f"{0.4:5.2f} {spc:5d} {'vel':>5s} " + " ".join(row(parts, 0.4, spc, "vel")),
                   flush=True)

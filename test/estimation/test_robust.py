@@ -1093,6 +1093,44 @@ def test_state_space_names_the_channels_whose_given_rates_drift():
     assert all(e.valid for e, _ in back[ss.RES_WARM + 2:]), [int(e.status) for e, _ in back]
 
 
+def test_state_space_rates_per_channel_coming_back_right_or_wrong():
+    """Pitch rates 1.5x the true ones for 4 cycles, then none (NaN) for 4 while the heave
+    rates stay given, then back: right, the estimates are valid again once the test has
+    watched the channel move (what it learnt of the wrong ones is forgotten per channel);
+    wrong, no estimate after their return is valid more than 5 % off (the channel is watched
+    again from its first rate back, not taken as checked)."""
+    clean = given_rates_run(SPC, "vel", 12)
+    peak = max(abs(e.CL) for e in clean[-SPC:])
+    for back in (1.0, 1.5):
+        over = {}
+        for i, t in enumerate(clean_times(12 * SPC)):
+            r = kin(t, "vel")[1]
+            scale = 1.5 if i < 4 * SPC else (math.nan if i < 8 * SPC else back)
+            over[i] = dict(rates=(r[0], scale * r[1], 0.0))
+        out = given_rates_run(SPC, "vel", 12, over=over)
+        after = list(zip(out[8 * SPC:], clean[8 * SPC:]))
+        assert not any(isinstance(a, RejectedSample) for a, _ in after)
+        if back == 1.0:
+            assert all(a.valid for a, _ in after[ss.RES_WARM + 2:]), \
+                [int(a.status) for a, _ in after]
+        else:
+            off = [abs(a.CL - b.CL) / peak for a, b in after if a.valid]
+            assert max(off, default=0.0) < 0.05, (len(off), max(off))
+
+
+def test_state_space_accepted_glitch_with_given_rates_is_not_a_drift():
+    """A pitch glitch small enough to pass the per-sample test (0.1 and 0.2 of the amplitude)
+    with the rates given: its residual and its return's, of opposite signs, cancel in the
+    drift sum, so nothing drifts and the estimates are valid again two samples on."""
+    clean = given_rates_run(SPC, "vel", 10)
+    i = 8 * SPC + 5
+    for size in (0.1, 0.2):
+        bad = {i: {"pitch": kin(i * DT)[0][1] + size * A0}}
+        out = given_rates_run(SPC, "vel", 10, over=bad)
+        assert all(a.valid for a in out[i + 2:]), (size, [int(a.status) for a in out[i:]])
+        assert [a.valid for a in out[:i]] == [b.valid for b in clean[:i]]
+
+
 def test_use_input_rates_false_estimates_them_from_the_positions():
     """use_input_rates=False: the rates and accelerations samples carry are ignored, so wrong
     ones (heave x1.5) give the estimates of the same samples without rates, valid, and

@@ -276,7 +276,23 @@ class StateSpaceStepper:
         self._outliers = 0                           # consecutive outliers
         self._given = False                          # the last accepted sample gave rates
         self._wake_res: tuple | None = None          # this sample's residuals, for the wake
-        self._reset_rates_check()
+        self._env_lo: list[float] = []               # running range of q (_envelope)
+        self._env_hi: list[float] = []
+        self._env_v = [0.0, 0.0, 0.0]                #   the largest |q change| / dt [1/s]
+        self._t_env = 0.0
+        self._still = [2, 2, 2]                      # channel still (see _envelope)
+        self._moving = [False, False, False]         # the channel moved at this sample
+        self._checked = [2, 2, 2]                    #   and was checked: 1; not judged: 0
+        self._env_r = [0.0, 0.0, 0.0]                # per channel: the largest |given rate|,
+        self._res_mean = [0.0, 0.0, 0.0]             #   the running mean of the residuals,
+        self._rough = [0.0, 0.0, 0.0]                #   of their change, sample to sample,
+        self._res_last = [0.0, 0.0, 0.0]             #   the last one,
+        self._drift = [0.0, 0.0, 0.0]                #   their leaky sum and its held peak,
+        self._drift_peak = [0.0, 0.0, 0.0]
+        self._n_res = [0, 0, 0]                      #   residuals and checks while moving,
+        self._n_moving = [0, 0, 0]
+        self._fresh = [True, True, True]             #   and "its next rate is the first"
+        self._drifting: tuple[int, ...] = ()         # channels whose rates disagree
         self._suspect = 0                            # IMPLAUSIBLE for that many samples more
         self._s = 0.0                                # reduced time since the first sample
         self._start: bool | None = None              # None: not classified; True: from rest
@@ -286,25 +302,12 @@ class StateSpaceStepper:
         self._hi: Any = None
         self._rmax = np.zeros(3)
 
-    def _reset_rates_check(self) -> None:
-        """The positions-against-rates test's state (``_rates_disagree``): at a reset, and when
-        rates come back after samples without (what was learnt of them is stale)."""
-        self._env_lo: list[float] = []               # running range of q (rates given)
-        self._env_hi: list[float] = []
-        self._env_r = [0.0, 0.0, 0.0]                #   the largest |given rate| [1/s]
-        self._env_v = [0.0, 0.0, 0.0]                #   and |q change| / dt
-        self._q_env: Any = None
-        self._t_env = 0.0
-        self._res_mean = [0.0, 0.0, 0.0]             # running mean of the Hermite residuals
-        self._rough = [0.0, 0.0, 0.0]                #   ... of their change, sample to sample
-        self._res_last = [0.0, 0.0, 0.0]
-        self._drift = [0.0, 0.0, 0.0]                #   their leaky sum
-        self._drift_peak = [0.0, 0.0, 0.0]           #   and its held peak
-        self._drifting: tuple[int, ...] = ()         # channels whose rates disagree
-        self._still = [2, 2, 2]                      # channel still (see _envelope)
-        self._n_res = 0
-        self._n_moving = [0, 0, 0]                   # checked samples that moved, per channel
-        self._moving = [False, False, False]         #   and whether the last one did
+    def _forget_rates(self, m: int) -> None:
+        """Channel m's positions-against-rates state, at its first rate after samples without
+        (what was learnt of its rates before is stale)."""
+        self._env_r[m] = self._res_mean[m] = self._rough[m] = self._res_last[m] = 0.0
+        self._drift[m] = self._drift_peak[m] = 0.0
+        self._n_res[m] = self._n_moving[m] = 0
 
     @property
     def locked(self) -> bool:
@@ -329,8 +332,9 @@ class StateSpaceStepper:
                                        or rates[2] == rates[2])      # some rate not NaN
         ts = self.cbar / (2.0 * U)                   # d/ds = ts d/dt, s = 2 U t / cbar
         self._wake_res = None
-        if given and not self._given and self._env_lo:
-            self._reset_rates_check()                # rates back after samples without
+        if not given:
+            self._fresh = [True, True, True]
+        self._checked = [2, 2, 2]                    # (2: the check did not judge it yet)
         if self._prev is not None and self._complete:
             self._outlier_test(t, q, rates if given else None, accels, ts)
         self._given = given
@@ -349,8 +353,7 @@ class StateSpaceStepper:
                 self._suspect -= 1
                 status |= _IMPLAUSIBLE
         self._complete = complete
-        if given:                                    # the motion's range, for _rates_disagree
-            self._envelope(t, q, ts, rates)
+        self._envelope(t, q, ts, rates if given else None)     # (for _rates_disagree)
         self.rates = r                               # du/dt, for the power
         self._acc = acc
         r = (r[0] * ts, r[1] * ts, r[2] * ts)          # u' = du/ds
@@ -393,16 +396,13 @@ class StateSpaceStepper:
         return out, status
 
     def _young(self, rates) -> bool:
-        """A channel whose rate is given moves, but the test has not yet watched it move for
-        ``RES_WARM`` checks (a drift of wrong rates builds up over the samples in which the
-        channel moves), or has not run at all yet (the first samples of a stream under way).
-        A still channel's move from rest, such as a step, is not the rates test's, and a
-        channel that does not move cannot drift."""
-        n, mv, still = self._n_moving, self._moving, self._still
-        first = not self._n_res
+        """A channel whose rate is given moves (its position or its given rate), but the test
+        has not yet watched it move for ``RES_WARM`` checks: a drift of wrong rates builds up
+        over the samples in which the channel moves. A still channel's move from rest, such as
+        a step, is not the rates test's, and a channel that does not move cannot drift."""
+        n, mv, still, judged = self._n_moving, self._moving, self._still, self._checked
         for m in range(3):
-            if rates[m] == rates[m] and (first and still[m] < 2
-                                         or n[m] < RES_WARM and mv[m] and not still[m]):
+            if n[m] < RES_WARM and mv[m] and judged[m] and not still[m] and rates[m] == rates[m]:
                 return True
         return False
 
@@ -460,16 +460,17 @@ class StateSpaceStepper:
         sample (range within the floor), or at the one before, is not checked: its move from
         rest, such as a step, is the linear test's."""
         lo, hi = self._env_lo, self._env_hi
-        if not lo:                                   # (the first sample with rates)
-            return False
         t0, q0, _ = self._prev
         h = t - t0
         r0, a0 = self.rates, self._acc
         mean, n, fl, still = self._res_mean, self._n_res, self._rfloor, self._still
+        fresh, checked = self._fresh, self._checked
         res: list[float | None] = []
         for m in range(3):
             r1 = rates[m]
-            if r1 != r1 or still[m]:                 # (NaN: estimated)
+            if r1 != r1 or fresh[m] or still[m]:     # (NaN: estimated; fresh: r0 was not given)
+                if not fresh[m]:                     # (a still channel's move is not judged)
+                    checked[m] = 0
                 res.append(None)
                 continue
             a1 = math.nan if accels is None else accels[m]
@@ -479,21 +480,26 @@ class StateSpaceStepper:
             ae = abs(e)
             if not (ae <= RATES_TOL * (hi[m] - lo[m]) or ae <= fl[m]          # (cheap first;
                     or ae <= STEP_TOL * h * max(abs(r0[m]), abs(r1))         # NaN: disagree)
-                    or ae <= RES_FACTOR * mean[m]) and n >= RES_WARM:
+                    or ae <= RES_FACTOR * mean[m]) and n[m] >= RES_WARM:
                 return True
             res.append(e)
+        for m in range(3):                           # (accepted: a channel's first rate after
+            if fresh[m] and rates[m] == rates[m]:    # samples without starts its state afresh)
+                fresh[m] = False
+                self._forget_rates(m)
+            elif rates[m] != rates[m]:
+                fresh[m] = True
         # accepted: the residuals' running mean (their typical size with this stream's noise),
         # roughness (their change from sample to sample: noise, not a smooth systematic error)
         # and drift (their leaky sum: position noise telescopes, a scale error accumulates)
-        self._n_res = n + 1
-        if n >= RES_WARM:                            # (checked channels: their residuals)
-            self._wake_res = tuple(0.0 if e is None else e for e in res)
-        w = 1.0 / min(n + 1, RES_MEMORY)
+        # (the wake integrates the given rates of the channels checked, once warm)
+        self._wake_res = tuple(0.0 if e is None or n[m] < RES_WARM else e
+                               for m, e in enumerate(res))
         # the sum's decay per sample: h over DRIFT_SCALE time scales (hi - lo) / (2 max speed),
         # within h / DRIFT_TIME_MIN and h / ENV_DECAY (reduced time)
         w_slow, w_fast, k_r = h / (ts * ENV_DECAY), min(1.0, h / (ts * DRIFT_TIME_MIN)), \
             2.0 * h / DRIFT_SCALE
-        rm, vm, n_mv, moving = self._env_r, self._env_v, self._n_moving, self._moving
+        rm, vm = self._env_r, self._env_v
         drift, peak, rough, last = self._drift, self._drift_peak, self._rough, self._res_last
         drifting: tuple[int, ...] = ()
         for m in range(3):
@@ -501,11 +507,13 @@ class StateSpaceStepper:
             if e is None:
                 continue
             span = hi[m] - lo[m]
-            mv = moving[m] = abs(q[m] - q0[m]) > fl[m]
-            if mv:
-                n_mv[m] += 1
-            c = abs(last[m])                         # clip: to DRIFT_CLIP x the larger of the
-            c = DRIFT_CLIP * (c if c > mean[m] else mean[m])    # mean before and the last one
+            checked[m] = 1
+            w = 1.0 / min(n[m] + 1, RES_MEMORY)
+            n[m] += 1
+            # clip: DRIFT_CLIP x the larger of the mean before and the last residual if of the
+            # same sign (a persistent error; a glitch's return, of the other sign, is clipped)
+            c = last[m] if e * last[m] > 0.0 else 0.0
+            c = DRIFT_CLIP * (abs(c) if abs(c) > mean[m] else mean[m])
             mean[m] += w * (abs(e) - mean[m])
             rough[m] += w * (abs(e - last[m]) - rough[m])
             last[m] = e
@@ -623,31 +631,38 @@ class StateSpaceStepper:
         return W
 
     def _envelope(self, t, q, ts, rates) -> None:
-        """Running range of q per channel, each bound relaxing toward q with the time constant
-        ``ENV_DECAY`` (reduced time): a motion that stops is forgotten over a few cycles; the
-        running largest |given rate| and |change of q| per second, relaxing alike; and whether
-        each channel is still (range within ``RATES_FLOOR`` of the bound) after q."""
+        """After each accepted sample: the running range of q per channel, each bound relaxing
+        toward q with the time constant ``ENV_DECAY`` (reduced time), so that a motion that
+        stops is forgotten over a few cycles; the running largest |change of q| per second and
+        |given rate| (``rates`` None: none given), relaxing alike; whether each channel is
+        still (range within ``RATES_FLOOR`` of the bound) and whether it moved (its position
+        beyond that floor, or its given rate not 0), counted for ``_young`` if checked."""
         lo, hi, still, fl = self._env_lo, self._env_hi, self._still, self._rfloor
-        q0 = self._q_env
-        self._q_env = q
         if not lo:
             lo.extend(q)
             hi.extend(q)
             self._t_env = t
             return
+        q0 = self._prev[1]
         dt = t - self._t_env
         w = min(1.0, dt / (ts * ENV_DECAY))
         self._t_env = t
-        rm, vm = self._env_r, self._env_v
+        rm, vm, moving, checked, n_mv = (self._env_r, self._env_v, self._moving, self._checked,
+                                         self._n_moving)
         for m in range(3):
             x = q[m]
             lo[m] = x if x < lo[m] else lo[m] + w * (x - lo[m])
             hi[m] = x if x > hi[m] else hi[m] + w * (x - hi[m])
-            v = abs(x - q0[m]) / dt
+            d = abs(x - q0[m])
+            v = d / dt
             vm[m] = v if v > vm[m] else vm[m] + w * (v - vm[m])
-            x = abs(rates[m])
-            if x == x:                               # (NaN: not given)
-                rm[m] = x if x > rm[m] else rm[m] + w * (x - rm[m])
+            r = math.nan if rates is None else rates[m]
+            moving[m] = mv = d > fl[m] or (r == r and r != 0.0)
+            if r == r:                               # (NaN: not given)
+                r = abs(r)
+                rm[m] = r if r > rm[m] else rm[m] + w * (r - rm[m])
+            if mv and checked[m] == 1:
+                n_mv[m] += 1
             # still: 2 (not checked); the sample after it moved: 1 (not checked either, a return
             # from a move of one sample); then 0 (checked)
             still[m] = 2 if hi[m] - lo[m] <= fl[m] else (still[m] - 1 if still[m] else 0)
