@@ -332,9 +332,11 @@ class StateSpaceStepper:
                                        or rates[2] == rates[2])      # some rate not NaN
         ts = self.cbar / (2.0 * U)                   # d/ds = ts d/dt, s = 2 U t / cbar
         self._wake_res = None
-        if not given:
+        if given:
+            c = self._checked                        # (2: the check did not judge it yet)
+            c[0] = c[1] = c[2] = 2
+        elif self._given:                            # (rates gone: each next one is a first)
             self._fresh = [True, True, True]
-        self._checked = [2, 2, 2]                    # (2: the check did not judge it yet)
         if self._prev is not None and self._complete:
             self._outlier_test(t, q, rates if given else None, accels, ts)
         self._given = given
@@ -353,7 +355,8 @@ class StateSpaceStepper:
                 self._suspect -= 1
                 status |= _IMPLAUSIBLE
         self._complete = complete
-        self._envelope(t, q, ts, rates if given else None)     # (for _rates_disagree)
+        if given:                                    # the motion's range, for _rates_disagree
+            self._envelope(t, q, ts, rates)
         self.rates = r                               # du/dt, for the power
         self._acc = acc
         r = (r[0] * ts, r[1] * ts, r[2] * ts)          # u' = du/ds
@@ -397,12 +400,13 @@ class StateSpaceStepper:
 
     def _young(self, rates) -> bool:
         """A channel whose rate is given moves (its position or its given rate), but the test
-        has not yet watched it move for ``RES_WARM`` checks: a drift of wrong rates builds up
-        over the samples in which the channel moves. A still channel's move from rest, such as
-        a step, is not the rates test's, and a channel that does not move cannot drift."""
-        n, mv, still, judged = self._n_moving, self._moving, self._still, self._checked
-        for m in range(3):
-            if n[m] < RES_WARM and mv[m] and judged[m] and not still[m] and rates[m] == rates[m]:
+        has not yet watched it move for ``RES_WARM`` checks (a drift of wrong rates builds up
+        over the samples in which the channel moves), including its first rate after samples
+        without. A still channel's move from rest, such as a step, is not the rates test's,
+        and a channel that does not move cannot drift."""
+        n, mv, judged = self._n_moving, self._moving, self._checked
+        for m in range(3):                           # (judged 0: a still channel at the check)
+            if n[m] < RES_WARM and mv[m] and judged[m] and rates[m] == rates[m]:
                 return True
         return False
 
@@ -468,9 +472,18 @@ class StateSpaceStepper:
         res: list[float | None] = []
         for m in range(3):
             r1 = rates[m]
-            if r1 != r1 or fresh[m] or still[m]:     # (NaN: estimated; fresh: r0 was not given)
-                if not fresh[m]:                     # (a still channel's move is not judged)
-                    checked[m] = 0
+            if r1 != r1:                             # (NaN: estimated; the next is a first)
+                fresh[m] = True
+                checked[m] = 0
+                res.append(None)
+                continue
+            if fresh[m]:                             # a first rate after samples without (r0
+                fresh[m] = False                     # was not given): its channel's state
+                self._forget_rates(m)                # starts afresh, unjudged
+                res.append(None)
+                continue
+            if still[m]:                             # (a still channel's move is not judged)
+                checked[m] = 0
                 res.append(None)
                 continue
             a1 = math.nan if accels is None else accels[m]
@@ -483,12 +496,6 @@ class StateSpaceStepper:
                     or ae <= RES_FACTOR * mean[m]) and n[m] >= RES_WARM:
                 return True
             res.append(e)
-        for m in range(3):                           # (accepted: a channel's first rate after
-            if fresh[m] and rates[m] == rates[m]:    # samples without starts its state afresh)
-                fresh[m] = False
-                self._forget_rates(m)
-            elif rates[m] != rates[m]:
-                fresh[m] = True
         # accepted: the residuals' running mean (their typical size with this stream's noise),
         # roughness (their change from sample to sample: noise, not a smooth systematic error)
         # and drift (their leaky sum: position noise telescopes, a scale error accumulates)
@@ -631,21 +638,24 @@ class StateSpaceStepper:
         return W
 
     def _envelope(self, t, q, ts, rates) -> None:
-        """After each accepted sample: the running range of q per channel, each bound relaxing
-        toward q with the time constant ``ENV_DECAY`` (reduced time), so that a motion that
-        stops is forgotten over a few cycles; the running largest |change of q| per second and
-        |given rate| (``rates`` None: none given), relaxing alike; whether each channel is
-        still (range within ``RATES_FLOOR`` of the bound) and whether it moved (its position
+        """After each accepted sample with rates: the running range of q per channel, each bound
+        relaxing toward q with the time constant ``ENV_DECAY`` (reduced time), so that a motion
+        that stops is forgotten over a few cycles; the running largest |change of q| per second
+        and |given rate|, relaxing alike; whether each channel is still (range within
+        ``RATES_FLOOR`` of the bound) and whether it moved since the last sample (its position
         beyond that floor, or its given rate not 0), counted for ``_young`` if checked."""
         lo, hi, still, fl = self._env_lo, self._env_hi, self._still, self._rfloor
-        if not lo:
-            lo.extend(q)
-            hi.extend(q)
+        prev = self._prev
+        if not lo or prev is None:
+            lo[:], hi[:] = list(q), list(q)
             self._t_env = t
+            for m in range(3):
+                r = rates[m]
+                self._moving[m] = r == r and r != 0.0
             return
-        q0 = self._prev[1]
-        dt = t - self._t_env
-        w = min(1.0, dt / (ts * ENV_DECAY))
+        t0, q0 = prev[0], prev[1]
+        dt = t - t0
+        w = min(1.0, (t - self._t_env) / (ts * ENV_DECAY))
         self._t_env = t
         rm, vm, moving, checked, n_mv = (self._env_r, self._env_v, self._moving, self._checked,
                                          self._n_moving)
@@ -656,7 +666,7 @@ class StateSpaceStepper:
             d = abs(x - q0[m])
             v = d / dt
             vm[m] = v if v > vm[m] else vm[m] + w * (v - vm[m])
-            r = math.nan if rates is None else rates[m]
+            r = rates[m]
             moving[m] = mv = d > fl[m] or (r == r and r != 0.0)
             if r == r:                               # (NaN: not given)
                 r = abs(r)
