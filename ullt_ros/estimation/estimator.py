@@ -236,9 +236,8 @@ class LoadEstimator:
     @config.setter
     def config(self, config: EstimatorConfig) -> None:
         """Flow settings (density, default speed, min speed, LESP_crit, the use of the input
-        rates) and the plausibility
-        bounds may change at any time; the geometry and model settings need a new
-        estimator."""
+        rates) and the plausibility bounds may change at any time; the geometry and model
+        settings need a new estimator."""
         self._config = config
         self.info = ModelInfo.of(config, self.table.stations)
         self._qS = 0.5 * config.density * self.wing.area          # per U^2

@@ -127,10 +127,11 @@ DRIFT_TIME_MIN = 10.0
 DRIFT_TOL = 0.02
 DRIFT_FACTOR = 4.0
 #: ... each residual entering the sum clipped to this many times the larger of the residuals'
-#: running mean and the last residual: a kink of the motion misses in one sample of many (a
-#: triangle wave's reversal: up to 2 / (samples a cycle) of the range, which the sum would
-#: hold) and adds little; a systematic error misses in every sample and is not clipped from
-#: its second sample on (a sinusoid's residuals peak at pi/2 x their mean)
+#: running mean and the last residual if of the same sign: a kink of the motion misses in one
+#: sample of many (a triangle wave's reversal: up to 2 / (samples a cycle) of the range, which
+#: the sum would hold) and adds little, and a glitch's return cancels it; a systematic error
+#: misses in every sample and is not clipped from its second sample on (a sinusoid's
+#: residuals peak at pi/2 x their mean)
 DRIFT_CLIP = 3.0
 #: that many outliers in a row are a real jump of the motion: resynchronise on it
 SPIKE_CONFIRM = 3
@@ -456,7 +457,8 @@ class StateSpaceStepper:
         ``STEP_TOL`` sample steps, ``RES_FACTOR`` x the residuals' running mean and
         ``RATES_FLOOR`` of the bound: True (a glitch; nothing changed). For an accepted sample,
         the leaky sum of the signed residuals (each clipped to ``DRIFT_CLIP`` x the larger of
-        their mean and the last; time constant ``DRIFT_SCALE`` motion time scales) is the
+        their mean and the last if of its sign; time constant ``DRIFT_SCALE`` motion time
+        scales) is the
         positions' drift from the integral of the rates; its held peak beyond ``DRIFT_TOL`` of
         the range, ``DRIFT_FACTOR`` x the residuals' roughness and the floor means rates
         systematically wrong (units, sign, scale, bias, time shift): ``_drifting`` (the

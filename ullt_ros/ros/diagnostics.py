@@ -100,8 +100,9 @@ def build_status(w: Window) -> tuple[int, str, dict[str, str]]:
         problems.append((WARN, "rejected " + ", ".join(f"{k} {v}" for k, v in rejected.items())))
     if received and w.last_status:
         problems.append((WARN, f"estimate not valid (status {w.last_status})"))
-    if received and w.rates_drifting:           # (the last sample's, so only with input)
-        problems.append((WARN, rates_drift_message(w.rates_drifting)))
+    drift = w.rates_drifting if received else ()    # (the last sample's: only with input)
+    if drift:
+        problems.append((WARN, rates_drift_message(drift)))
     many = {t: n for t, n in w.publishers.items() if n > 1}
     if many:
         use = ("their samples are merged (input_sources all)" if w.source is None else
@@ -136,8 +137,7 @@ def build_status(w: Window) -> tuple[int, str, dict[str, str]]:
         "source_frame_id": "(all merged)" if w.source is None else w.source,
         "input_busy": f"{w.input_busy:.2f}",
         "input_kept": f"{w.input_kept:.3f}",
-        "rates_drifting": ",".join(w.rates_drifting) if received and w.rates_drifting
-        else "none",
+        "rates_drifting": ",".join(drift) or "none",
     }
     for topic, n in w.publishers.items():
         kv[f"publishers {topic}"] = str(n)

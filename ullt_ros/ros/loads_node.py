@@ -490,8 +490,6 @@ class LoadsNode(Node):
             dt = np.diff(np.array(self._stamps, dtype=np.int64))
             gaps = int(np.sum(dt > 1.5 * np.median(dt)))
         drift = est.rates_drifting if est is not None else ()
-        if drift and self.counts["received"] > self._diag_prev["received"]:
-            self._throttled("rates_drifting", lambda: D.rates_drift_message(drift))
         inputs = [self.topics["kinematics"]] + ([self.topics["joint_states"]]
                                                 if self.topics["joint_states"] else [])
         out = self.outputs
@@ -516,6 +514,8 @@ class LoadsNode(Node):
             input_busy=self._shed.busy, input_kept=self._shed.kept, rates_drifting=drift)
         self._diag_t0, self._diag_prev = now, Counter(self.counts)
         level, message, kv = D.build_status(window)
+        if kv["rates_drifting"] != "none":             # (in the log too)
+            self._throttled("rates_drifting", lambda: D.rates_drift_message(drift))
         st = DiagnosticStatus(name=f"{self.get_name()}: ULLT load estimator",
                               hardware_id=self.get_fully_qualified_name(),
                               level=bytes([level]), message=message,
