@@ -216,6 +216,12 @@ def test_sigkill_leaves_recoverable_bag(live):
     lost = (live.kill_last_kin_ns - t[-1]) * 1e-9
     assert lost <= 2.0, f"lost {lost:.2f} s of kinematics at the SIGKILL (flush period 1 s)"
     assert t.size > RATE * (KILL_AFTER - 2.0)
+    # nothing lost at the start: the bag holds the sample of the first loads loads_kill sent
+    from rclpy.serialization import deserialize_message
+    from ullt_msgs.msg import WingLoads
+    first_out = stamp_ns(deserialize_message(live.probe["/loads_kill/loads"][0], WingLoads)
+                         .header.stamp)
+    assert t[0] <= first_out, (t[0] - first_out) * 1e-9
     # the plain StreamReader reads the same messages, then stops with an error
     n, err = 0, None
     try:

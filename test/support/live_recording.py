@@ -94,7 +94,7 @@ def _do_live_run(base: Path) -> LiveRun:
         qos = QoSProfile(depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE)
         topics = {"/loads_node/loads": WingLoads, "/loads_node/wrench": WrenchStamped,
                   "/loads_node/lev_warning": Bool, "/loads_node/kinematics": WingKinematics,
-                  "/loads_bad/loads": WingLoads}
+                  "/loads_bad/loads": WingLoads, "/loads_kill/loads": WingLoads}
         subs = {}
         for name, typ in topics.items():
             run.probe[name] = []
@@ -133,20 +133,23 @@ def _do_live_run(base: Path) -> LiveRun:
                 run.error = f"{p.name} did not start:\n{p.log()[-3000:]}"
                 return run
         # the probe sees every node's publishers before the sim starts
-        if not spin_until(lambda: subs["/loads_node/loads"].get_publisher_count() >= 1
-                          and subs["/loads_bad/loads"].get_publisher_count() >= 1, 20):
+        nodes_loads = ("/loads_node/loads", "/loads_kill/loads", "/loads_bad/loads")
+        if not spin_until(lambda: all(subs[t].get_publisher_count() >= 1 for t in nodes_loads),
+                          20):
             run.error = "probe did not discover the nodes' publishers"
             return run
         procs["sim"] = Proc("kinematics_sim", sim_argv(), env, base)
-        if not spin_until(lambda: len(run.probe["/loads_node/loads"]) > 0
-                          and len(run.probe["/loads_bad/loads"]) > 0, 30):
+        if not spin_until(lambda: all(run.probe[t] for t in nodes_loads), 30):
             run.error = ("no loads reached the probe:\n"
                          + "\n".join(f"--- {p.name}\n{p.log()[-2000:]}" for p in procs.values()))
             return run
         # count-based, not wall-clock: a loaded machine only makes the run longer
         n_loads = lambda: len(run.probe["/loads_node/loads"])
         n0 = n_loads()
-        spin_until(lambda: n_loads() - n0 >= RATE * KILL_AFTER, 10 * KILL_AFTER + 30)
+        # loads_kill is killed after KILL_AFTER s of its own output: its discovery of the sim
+        # may come later than loads_node's on a loaded machine
+        spin_until(lambda: len(run.probe["/loads_kill/loads"]) >= RATE * KILL_AFTER
+                   and n_loads() - n0 >= RATE * KILL_AFTER, 10 * KILL_AFTER + 30)
         kins = run.probe["/loads_node/kinematics"]
         run.kill_last_kin_ns = stamp_ns(deserialize_message(kins[-1], WingKinematics)
                                         .header.stamp)
