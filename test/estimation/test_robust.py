@@ -1131,6 +1131,46 @@ def test_state_space_accepted_glitch_with_given_rates_is_not_a_drift():
         assert [a.valid for a in out[:i]] == [b.valid for b in clean[:i]]
 
 
+@pytest.mark.parametrize("case", ["first_rate_back", "rates_gone"])
+def test_state_space_refused_sample_leaves_the_rates_state_as_it_was(case):
+    """A refused sample changes nothing (``push``'s contract), also of the given-rates test:
+    a heave rate back after 2 cycles without, on a sample refused for its pitch glitch
+    (0.5 of the amplitude: the positions miss the integral of the pitch rates), and a
+    sample without rates refused for a heave glitch (10 amplitudes) in a stream with them,
+    give the estimates, bit for bit, of the same run without that sample. Before, the first
+    forgot the heave channel's state and the second made every channel's next rate a
+    first (WARMING_UP for RES_WARM samples)."""
+    i_bad = 4 * SPC + 3
+
+    def samples(drop):
+        for i, t in enumerate(clean_times(7 * SPC)):
+            if drop and i == i_bad:
+                continue
+            q, r, _ = kin(t, "vel")
+            if case == "first_rate_back" and 2 * SPC <= i < i_bad:
+                r = (math.nan, r[1], r[2])
+            if i == i_bad:
+                if case == "first_rate_back":
+                    q = (q[0], q[1] + 0.5 * A0, q[2])
+                else:
+                    q, r = (q[0] + 10 * H0, q[1], q[2]), (math.nan,) * 3
+            yield i, Sample(round(t * 1e9), *q, rates=r)
+
+    ref = {i: e for i, e in zip(
+        (i for i, _ in samples(True)), feed(make("state_space"), [s for _, s in samples(True)]))}
+    est = make("state_space")
+    for i, s in samples(False):
+        if i == i_bad:
+            with pytest.raises(RejectedSample) as exc:
+                est.push(s)
+            assert exc.value.reason == "outlier"
+            continue
+        e, f = est.push(s), ref[i]
+        assert (e.status, e.CL, e.CM, e.CT) == (f.status, f.CL, f.CM, f.CT) or \
+            (not e.valid and not f.valid and e.status == f.status), (i, e.status, f.status)
+    assert e.valid
+
+
 def test_use_input_rates_false_estimates_them_from_the_positions():
     """use_input_rates=False: the rates and accelerations samples carry are ignored, so wrong
     ones (heave x1.5) give the estimates of the same samples without rates, valid, and

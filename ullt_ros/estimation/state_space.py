@@ -336,10 +336,10 @@ class StateSpaceStepper:
         if given:
             c = self._checked                        # (2: the check did not judge it yet)
             c[0] = c[1] = c[2] = 2
-        elif self._given:                            # (rates gone: each next one is a first)
-            self._fresh = [True, True, True]
         if self._prev is not None and self._complete:
             self._outlier_test(t, q, rates if given else None, accels, ts)
+        if not given and self._given:                # (rates gone: each next one is a first)
+            self._fresh = [True, True, True]
         self._given = given
         self._push_node(t, q, rates, max(CLUSTER_FRACTION * dt_ref, CLUSTER_DS * ts))
         r, acc = rates, accels
@@ -475,15 +475,12 @@ class StateSpaceStepper:
         for m in range(3):
             r1 = rates[m]
             if r1 != r1:                             # (NaN: estimated; the next is a first)
-                fresh[m] = True
                 checked[m] = 0
                 res.append(None)
                 continue
             if fresh[m]:                             # a first rate after samples without (r0
-                fresh[m] = False                     # was not given): its channel's state
-                self._forget_rates(m)                # starts afresh, unjudged
-                res.append(None)
-                continue
+                res.append(None)                     # was not given): not judged, and its
+                continue                             # state forgotten if the sample is taken
             if still[m]:                             # (a still channel's move is not judged)
                 checked[m] = 0
                 res.append(None)
@@ -498,7 +495,15 @@ class StateSpaceStepper:
                     or ae <= RES_FACTOR * mean[m]) and n[m] >= RES_WARM:
                 return True
             res.append(e)
-        # accepted: the residuals' running mean (their typical size with this stream's noise),
+        # accepted (a refused sample changed nothing): a channel's first rate after samples
+        # without starts its state afresh, unjudged; a NaN rate makes the next one a first
+        for m in range(3):
+            if rates[m] != rates[m]:
+                fresh[m] = True
+            elif fresh[m]:
+                fresh[m] = False
+                self._forget_rates(m)
+        # the residuals' running mean (their typical size with this stream's noise),
         # roughness (their change from sample to sample: noise, not a smooth systematic error)
         # and drift (their leaky sum: position noise telescopes, a scale error accumulates)
         # (the wake integrates the given rates of the channels checked, once warm)
