@@ -546,6 +546,35 @@ def test_bursts_values_at_stamps(which, give, mode):
     assert abs(abs(ratio) - 1) < 0.02 and abs(math.degrees(np.angle(ratio))) < 2.0
 
 
+def noisy_given_rates_run(which, times, scale, noise, seed=3):
+    """State space, heave or pitch alone, the positions with Gaussian noise of that fraction
+    of the amplitude and the given rates scale x the true ones."""
+    rng = np.random.default_rng(seed)
+    est, out = make("state_space"), []
+    i, amp = (0, H0) if which == "heave" else (1, A0)
+    for t in times:
+        q, r = [0.0] * 3, [0.0] * 3
+        q[i] = amp * math.cos(OMEGA * t) + noise * amp * rng.standard_normal()
+        r[i] = -scale * amp * OMEGA * math.sin(OMEGA * t)
+        out.append(est.update(t, *q, rates=tuple(r)))
+    return out
+
+
+@pytest.mark.parametrize("which", ["heave", "pitch"])
+def test_bursts_with_noise_and_wrong_given_rates_are_implausible(which):
+    """Stamps in pairs 20 us apart, positions with noise of 1 % of the amplitude, the rates
+    given: right, most estimates are valid; 0.9x or 1.5x, none is. Over the 20 us steps the
+    residuals are the noise, over the 50 ms ones the noise and the rates' error, so their
+    change from one to the next was as large as the error itself and hid its drift as noise
+    (before: 1.5x left 14 samples valid with C_L 48 % off, 0.9x 349 with 10 %)."""
+    times = burst_times(12 * PERIOD)
+    right = noisy_given_rates_run(which, times, 1.0, 0.01)
+    assert sum(e.valid for e in right) > 0.8 * len(times)
+    for scale in (0.9, 1.5):
+        wrong = noisy_given_rates_run(which, times, scale, 0.01)
+        assert not any(e.valid for e in wrong), scale
+
+
 @pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("give", ["none", "vel", "both"])
 def test_bursts_field_case(mode, give):

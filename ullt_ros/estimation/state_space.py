@@ -114,7 +114,11 @@ RES_MEMORY = 32
 RES_WARM = 12
 #: systematic disagreement (rates in other units, of the wrong sign or scale, biased or shifted
 #: in time): the leaky sum of the residuals, in which position noise telescopes, beyond
-#: DRIFT_TOL of the running range and DRIFT_FACTOR x their roughness: IMPLAUSIBLE. A scale or
+#: DRIFT_TOL of the running range and DRIFT_FACTOR x their roughness (the mean change from one
+#: residual to the next, both scaled to the shorter of their two steps: a systematic error
+#: grows with the step, noise does not, so that bursts of steps microseconds apart, whose
+#: residuals alternate between noise and the error, do not count the error as noise):
+#: IMPLAUSIBLE. A scale or
 #: time-shift error that moves C_L by a fraction F of its peak drifts by about F / 2.6 of the
 #: range, so 0.02 flags those worth more than about 5 % of C_L (docs/estimation.md §5.3). The
 #: sum's time constant is DRIFT_SCALE time scales of the motion, range / (2 max speed) per
@@ -287,7 +291,8 @@ class StateSpaceStepper:
         self._env_r = [0.0, 0.0, 0.0]                # per channel: the largest |given rate|,
         self._res_mean = [0.0, 0.0, 0.0]             #   the running mean of the residuals,
         self._rough = [0.0, 0.0, 0.0]                #   of their change, sample to sample,
-        self._res_last = [0.0, 0.0, 0.0]             #   the last one,
+        self._res_last = [0.0, 0.0, 0.0]             #   the last one and its step [s],
+        self._res_h = [0.0, 0.0, 0.0]
         self._drift = [0.0, 0.0, 0.0]                #   their leaky sum and its held peak,
         self._drift_peak = [0.0, 0.0, 0.0]
         self._n_res = [0, 0, 0]                      #   residuals and checks while moving,
@@ -307,6 +312,7 @@ class StateSpaceStepper:
         """Channel m's positions-against-rates state, at its first rate after samples without
         (what was learnt of its rates before is stale)."""
         self._env_r[m] = self._res_mean[m] = self._rough[m] = self._res_last[m] = 0.0
+        self._res_h[m] = 0.0
         self._drift[m] = self._drift_peak[m] = 0.0
         self._n_res[m] = self._n_moving[m] = 0
 
@@ -515,6 +521,7 @@ class StateSpaceStepper:
             2.0 * h / DRIFT_SCALE
         rm, vm = self._env_r, self._env_v
         drift, peak, rough, last = self._drift, self._drift_peak, self._rough, self._res_last
+        last_h = self._res_h
         drifting: tuple[int, ...] = ()
         for m in range(3):
             e = res[m]
@@ -529,8 +536,15 @@ class StateSpaceStepper:
             c = last[m] if e * last[m] > 0.0 else 0.0
             c = DRIFT_CLIP * (abs(c) if abs(c) > mean[m] else mean[m])
             mean[m] += w * (abs(e) - mean[m])
-            rough[m] += w * (abs(e - last[m]) - rough[m])
-            last[m] = e
+            hl = last_h[m]                           # (the change at the shorter step)
+            if h < hl:
+                d = e - last[m] * (h / hl)
+            elif h > hl > 0.0:
+                d = e * (hl / h) - last[m]
+            else:                                    # (the same step, or the first residual)
+                d = e - last[m]
+            rough[m] += w * (abs(d) - rough[m])
+            last[m], last_h[m] = e, h
             e = c if e > c else (-c if e < -c else e)
             # (the motion's speed: the smaller of the largest given rate and position change
             # per second, so that neither rates too large nor position noise shortens it)
