@@ -111,8 +111,15 @@ def stream(ros):
     procs = []
     data = {n: [] for n in ("loads_node", "loads_ss", "loads_js")}
     kin = []
+    first, last_valid = {}, {}                   # per node: its first and last valid stamp [s]
+
+    def on_loads(m, n):
+        data[n].append(m)
+        if m.valid:
+            last_valid[n] = stamp_ns(m.header.stamp) * 1e-9
+            first.setdefault(n, last_valid[n])
     subs = [node.create_subscription(WingLoads, f"/{n}/loads",
-                                     lambda m, n=n: data[n].append(m), RELIABLE) for n in data]
+                                     lambda m, n=n: on_loads(m, n), RELIABLE) for n in data]
     subs.append(node.create_subscription(WingKinematics, "/loads_node/kinematics",
                                          kin.append, qos_profile_sensor_data))
     diag = Diag(node)
@@ -139,16 +146,15 @@ def stream(ros):
         def valid_stamps(name):
             return [stamp_ns(m.header.stamp) * 1e-9 for m in data[name] if m.valid]
 
-        def enough():
-            v = {n: valid_stamps(n) for n in data}
-            if not all(v.values()):
+        def enough():                            # (O(1): called at every spin)
+            if len(last_valid) < len(data):
                 return False
-            last = min(x[-1] for x in v.values())
+            last = min(last_valid.values())
             # harmonic: 2 cycles after lock; state space: skip 1.5 cycles of start transient;
             # JointState vs WingKinematics: both valid >= 3 cycles, then 2 cycles compared
-            return (last - v["loads_node"][0] >= 2.2 * PERIOD
-                    and last - v["loads_ss"][0] >= 3.7 * PERIOD
-                    and last - max(v["loads_node"][0], v["loads_js"][0]) >= 5.2 * PERIOD)
+            return (last - first["loads_node"] >= 2.2 * PERIOD
+                    and last - first["loads_ss"] >= 3.7 * PERIOD
+                    and last - max(first["loads_node"], first["loads_js"]) >= 5.2 * PERIOD)
 
         if not spin_until(node, enough, 40):
             _fail_with_logs(f"not enough valid loads: { {n: len(valid_stamps(n)) for n in data} }"
@@ -323,7 +329,8 @@ def drv(ros):
     proc = start_loads_node("drv", ros.env, ros.log_dir, "-p", f"default_speed:={U}",
                             "-p", "joint_states_topic:=/drv_js", "-p", "diagnostics_period:=0.2",
                             *reliable("/drv/kinematics", depth=2000),
-                            *reliable("/drv_js", depth=200))
+                            *reliable("/drv_js", depth=200),
+                            *reliable("/drv/loads", "publisher", 2000))
     d = None
     try:
         d = Driver(ros, proc)
@@ -333,7 +340,13 @@ def drv(ros):
                                            and d.params.services_are_ready()), 30)
         if not ok:
             _fail_with_logs("drv did not come up", proc)
-        spin_for(ros.node, 0.3)                  # let the reader side match too
+
+        def answered():                          # a round trip: the node's reader and its
+            if not d.answers:                    # answers' writer have matched too (a
+                d.good(1)                        # sample until one is answered)
+            return bool(d.answers)
+        if not spin_until(ros.node, answered, 30):
+            _fail_with_logs("drv did not answer", proc)
         yield d
     finally:
         if d is not None:
@@ -537,13 +550,13 @@ class TestDriven:
 # ==========================================================================================
 # 6: signals
 # ==========================================================================================
-@pytest.mark.timeout(60)
+@pytest.mark.timeout(120)
 def test_sigterm_and_sigint_exit_cleanly(ros):
     procs = {sig: start_loads_node(f"sig_{sig.name.lower()}", ros.env, ros.log_dir)
              for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
         for p in procs.values():
-            if not p.wait_log("ready:", 30):
+            if not p.wait_log("ready:", 60):
                 _fail_with_logs("node not ready", p)
         time.sleep(0.5)                          # spinning
         for sig, p in procs.items():

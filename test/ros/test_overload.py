@@ -49,7 +49,12 @@ def test_overload_is_shed_and_said(tmp_path):
             assert sim.alive(), sim.log()[-2000:]
             sim.stop(signal.SIGINT)
             sim = None
-            probe.until(lambda: False, 2.5)          # the last samples reach the node
+            t_stop = time.monotonic()                # the last samples reach the node: its
+
+            def settled():                           # count stops in two diagnostics after
+                ds = [d for t, d in diag if t > t_stop]                 # the sim's stop
+                return len(ds) >= 2 and ds[-1]["received"] == ds[-2]["received"]
+            assert probe.until(settled, 30), diag[-2:]
             last = diag[-1][1]
             node.send(signal.SIGTERM)
             rc = node.wait(60)

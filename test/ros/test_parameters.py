@@ -24,7 +24,7 @@ def _start(tmp_path, name, *args):
     return p, log
 
 
-def _until_ready(p, log, timeout=30.0) -> str:
+def _until_ready(p, log, timeout=60.0) -> str:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline and p.poll() is None:
         if "ready:" in log.read_text() or "Hz," in log.read_text():

@@ -20,7 +20,8 @@ from rclpy.serialization import serialize_message
 from ullt_msgs.msg import WingKinematics, WingLoads
 
 from ullt_ros.ros.kinematics_sim import kinematics_msg
-from ullt_ros.ros.testing import latest_diagnostics, probe_node, stamp_ns, start_loads_node
+from ullt_ros.ros.testing import latest_diagnostics, probe_node, reliable, stamp_ns, \
+    start_loads_node
 
 CHORD, K, U, H0 = 0.1, 0.4, 1.0, 0.05
 OMEGA = 2 * U * K / CHORD
@@ -41,7 +42,9 @@ def test_given_rates_that_do_not_integrate_to_the_positions_are_named(tmp_path):
     with probe_node("drift_probe") as (node, env):
         proc = start_loads_node("drift", env, tmp_path, "-p", f"default_speed:={U}",
                                 "-p", "diagnostics_period:=0.25",
-                                "-p", "estimator_mode:=state_space", depth=10000)
+                                "-p", "estimator_mode:=state_space",
+                                # (answers go out in bursts: a history that holds them)
+                                *reliable("/drift/loads", "publisher", 2000), depth=10000)
         answers: dict[int, WingLoads] = {}
         try:
             diag = latest_diagnostics(node, "drift")

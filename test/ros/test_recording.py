@@ -213,7 +213,7 @@ def test_sigkill_leaves_recoverable_bag(live):
     assert problems and str(mcap_file) in problems[0], problems
     t = np.array([stamp_ns(decode_kinematics(r.data).header.stamp) for r in records])
     assert np.all(np.abs(np.diff(t) - 1e9 / RATE) < 1e3), "recovered samples not contiguous"
-    lost = (live.kill_last_kin_ns - t[-1]) * 1e-9
+    lost = (live.kill_last_out_ns - t[-1]) * 1e-9
     assert lost <= 2.0, f"lost {lost:.2f} s of kinematics at the SIGKILL (flush period 1 s)"
     assert t.size > RATE * (KILL_AFTER - 2.0)
     # nothing lost at the start: the bag holds the sample of the first loads loads_kill sent

@@ -23,8 +23,8 @@ from ullt_msgs.msg import WingKinematics, WingLoads
 
 from ullt_ros.estimation.source import RELEASE_AFTER
 from ullt_ros.ros.kinematics_sim import kinematics_msg
-from ullt_ros.ros.testing import diag_values, latest_diagnostics, probe_node, stamp_ns, \
-    start_loads_node
+from ullt_ros.ros.testing import diag_values, latest_diagnostics, probe_node, reliable, \
+    stamp_ns, start_loads_node
 
 CHORD, K, U, H0 = 0.1, 0.4, 1.0, 0.05
 OMEGA = 2 * U * K / CHORD
@@ -63,7 +63,7 @@ def test_second_publisher_is_not_merged_in(ros):
             procs[key] = start_loads_node(
                 name, env, logs, "-p", f"default_speed:={U}", "-p", "diagnostics_period:=0.5",
                 "-p", "estimator_mode:=state_space", "-p", f"input_sources:={policy}",
-                depth=10000)
+                *reliable(f"/{name}/loads", "publisher", 2000), depth=10000)
 
         def on_diag(msg):
             for key, (name, _) in names.items():
@@ -103,7 +103,9 @@ def test_second_publisher_is_not_merged_in(ros):
                           and a_stamps[-1] in answers["ref"], 60), \
             {k: len(v) for k, v in answers.items()}
         node.until(lambda: b_stamps[-1] in answers["all"], 10)  # merged: may reject some
-        node.until(lambda: all(len(d) > 2 for d in diag.values()), 10)
+        # the received counts settled (the diagnostics can lag the last samples)
+        node.until(lambda: all(len(d) > 2 and d[-1].get("received") == d[-2].get("received")
+                               for d in diag.values()), 15)
     finally:
         for p in procs.values():
             p.stop()
@@ -150,7 +152,7 @@ def test_a_stalled_node_keeps_its_source(ros):
     name = "src_stall"
     proc = start_loads_node(name, env, logs, "-p", f"default_speed:={U}",
                             "-p", "diagnostics_period:=0.5", "-p", "estimator_mode:=state_space",
-                            depth=10000)
+                            *reliable(f"/{name}/loads", "publisher", 2000), depth=10000)
     answers: dict = {}
     try:
         last = latest_diagnostics(node, name, RELIABLE)
@@ -186,7 +188,15 @@ def test_a_stalled_node_keeps_its_source(ros):
         # may be one it skips, recorded and not answered; the last of its tail is not)
         assert node.until(lambda: any(s in answers for s in a_stamps[-20:]), 60), \
             proc.log()[-3000:]
-        node.until(lambda: last.get("source_frame_id"), 5)
+        # the received count settled (the diagnostics lag the stall's backlog)
+        seen = {"received": None, "since": time.monotonic()}
+
+        def settled():
+            r, now = last.get("received"), time.monotonic()
+            if r != seen["received"]:
+                seen.update(received=r, since=now)
+            return r is not None and now - seen["since"] > 1.5     # (3 diagnostics periods)
+        node.until(settled, 30)
     finally:
         proc.send_signal(signal.SIGCONT)
         proc.stop()

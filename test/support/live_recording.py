@@ -45,7 +45,8 @@ class LiveRun:
     sim_alive_at_sigterm: bool = False
     probe: dict = field(default_factory=dict)        # topic -> [raw bytes]
     diag: dict = field(default_factory=dict)         # node name -> (level, {key: value})
-    kill_last_kin_ns: int = 0      # newest kinematics stamp the probe had at the SIGKILL
+    kill_last_out_ns: int = 0      # newest loads stamp of loads_kill's the probe had at the
+                                   # SIGKILL (the node records a sample before answering it)
     error: str = ""
 
 
@@ -139,7 +140,8 @@ def _do_live_run(base: Path) -> LiveRun:
             run.error = "probe did not discover the nodes' publishers"
             return run
         procs["sim"] = Proc("kinematics_sim", sim_argv(), env, base)
-        if not spin_until(lambda: all(run.probe[t] for t in nodes_loads), 30):
+        if not spin_until(lambda: all(run.probe[t] for t in nodes_loads)
+                          and run.probe["/loads_node/kinematics"], 30):
             run.error = ("no loads reached the probe:\n"
                          + "\n".join(f"--- {p.name}\n{p.log()[-2000:]}" for p in procs.values()))
             return run
@@ -150,11 +152,12 @@ def _do_live_run(base: Path) -> LiveRun:
         # may come later than loads_node's on a loaded machine
         spin_until(lambda: len(run.probe["/loads_kill/loads"]) >= RATE * KILL_AFTER
                    and n_loads() - n0 >= RATE * KILL_AFTER, 10 * KILL_AFTER + 30)
-        kins = run.probe["/loads_node/kinematics"]
-        run.kill_last_kin_ns = stamp_ns(deserialize_message(kins[-1], WingKinematics)
-                                        .header.stamp)
+        run.kill_last_out_ns = stamp_ns(deserialize_message(
+            run.probe["/loads_kill/loads"][-1], WingLoads).header.stamp)
         run.rc["kill"] = procs["kill"].stop(signal.SIGKILL)
-        spin_until(lambda: n_loads() - n0 >= RATE * DATA_SECONDS, 10 * DATA_SECONDS + 30)
+        spin_until(lambda: n_loads() - n0 >= RATE * DATA_SECONDS
+                   and len(run.probe["/loads_bad/loads"]) >= RATE * DATA_SECONDS,
+                   10 * DATA_SECONDS + 30)
         run.sim_alive_at_sigterm = procs["sim"].alive()
         procs["node"].send(signal.SIGTERM)
         procs["bad"].send(signal.SIGTERM)
