@@ -8,10 +8,15 @@ the positions are exact. A row gives, per fault, the estimates left valid (of th
 the clean run) and the worst of them, |C_L - clean C_L| in % of the clean C_L peak: a valid
 estimate that far off is what the positions-against-rates test (docs/estimation.md §5.3) is
 there to prevent. The "drift 1e300" rows are the same with the drift tolerance at 1e300 (the
-per-sample test and the warm-up still on).
+per-sample test and the warm-up still on). The "noise" rows add Gaussian position noise of 1 %
+of each amplitude (seeded; the clean run has the same noise, so a cell is what the rates'
+error adds to it), the "bursts" rows also stamp the samples in pairs 20 us apart (values at
+the stamps, one pair every two sample intervals).
 """
 import argparse
 import math
+
+import numpy as np
 
 from ullt_ros import Wing
 from ullt_ros.core.transfer import TransferTable
@@ -37,21 +42,24 @@ def motion(t, omega):
             (-H0 * omega ** 2 * c1, -A0 * omega ** 2 * c2, 0.0))
 
 
-def run(parts, k, spc, give, fault=None):
+def run(parts, k, spc, give, fault=None, noise=0.0, bursts=False):
     wing, table, model = parts
     omega = 2 * U * k / CHORD
     dt = 2 * math.pi / omega / spc
     est = LoadEstimator(EstimatorConfig(wing, speed=U, mode="state_space"), table=table,
                         model=model)
     sh, sp, bias, shift, backward = fault or (1, 1, 0, 0, False)
-    out = []
+    rng = np.random.default_rng(7)
+    out, prev = [], (-dt, motion(-dt, omega)[0])
     for i in range((3 if spc >= 1000 else 10) * spc):
-        t = i * dt
+        t = (i - i % 2) * dt + (i % 2) * 20e-6 if bursts else i * dt
         q = motion(t, omega)[0]
+        n_h, n_a = noise * rng.standard_normal(2)
+        q = (q[0] + n_h * H0, q[1] + n_a * A0, 0.0)
         _, r, a = motion(t + shift * dt, omega)
-        if backward:
-            q0 = motion(t - dt, omega)[0]
-            r = tuple((x - y) / dt for x, y in zip(q, q0))
+        if backward:                             # (of the positions as given)
+            r = tuple((x - y) / (t - prev[0]) for x, y in zip(q, prev[1]))
+        prev = (t, q)
         r = (r[0] * sh + bias * H0 * omega, r[1] * sp + bias * A0 * omega, 0.0)
         try:
             out.append(est.push(Sample(round(t * 1e9), *q, rates=r,
@@ -61,13 +69,13 @@ def run(parts, k, spc, give, fault=None):
     return out
 
 
-def row(parts, k, spc, give):
-    clean = run(parts, k, spc, give)
+def row(parts, k, spc, give, **kw):
+    clean = run(parts, k, spc, give, **kw)
     peak = max(abs(e.CL) for e in clean[-spc:] if e is not None)
     n_clean = sum(e is not None and e.valid for e in clean)
     cells = []
     for fault in FAULTS.values():
-        out = run(parts, k, spc, give, fault)
+        out = run(parts, k, spc, give, fault, **kw)
         off = [abs(a.CL - b.CL) / peak for a, b in zip(out, clean)
                if a is not None and b is not None and a.valid and b.valid]
         cells.append(f"{len(off):5d}/{n_clean:<5d}{100 * max(off, default=0.0):5.1f}%")
@@ -91,6 +99,11 @@ def main():
             for give in ("vel", "both"):
                 print(f"{k:5.2f} {spc:5d} {give:>5s} " + " ".join(row(parts, k, spc, give)),
                       flush=True)
+    for name, kw in (("noise", dict(noise=0.01)), ("bursts", dict(noise=0.01, bursts=True))):
+        print(f"{name} (position noise 1 % of the amplitude), k 0.4, vel:")
+        for spc in args.spc:
+            print(f"{0.4:5.2f} {spc:5d} {'vel':>5s} "
+                  + " ".join(row(parts, 0.4, spc, "vel", **kw)), flush=True)
     tol = ss.DRIFT_TOL
     ss.DRIFT_TOL = 1e300
     try:
