@@ -1243,6 +1243,48 @@ def test_state_space_rates_appearing_later_and_still_channels():
         assert [e.valid for e in out[i + 1:]] == [e.valid for e in clean[i + 1:]], over
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_state_space_position_noise_alone_is_not_a_drift_at_1000_a_cycle(seed):
+    """1 % position noise with the right rates at 1000 samples a cycle, stamps uniform or in
+    pairs 20 us apart: valid exactly where the same run without the drift test is. The clip
+    of a large noise residual used to break the telescoping of the noise in the drift sum
+    (its return, of the other sign and not clipped, was left over), so noise alone drifted
+    up to 4.6 x the residuals' roughness: seed 0 was flagged (uniform), and the bursts lost
+    22 % of their valid estimates. What the clip cuts now comes back with the next residual
+    if that has the other sign."""
+    n = 3 * 1000
+    for times in ([i * PERIOD / 1000 for i in range(n)],
+                  [(i - i % 2) * PERIOD / 1000 + (i % 2) * 20e-6 for i in range(n)]):
+        def out(times=times):
+            rng = np.random.default_rng(seed)
+            est, res = make("state_space"), []
+            for t in times:
+                q, r, _ = kin(t, "vel")
+                res.append(est.update(t, q[0] + 0.01 * H0 * rng.standard_normal(),
+                                      q[1] + 0.01 * A0 * rng.standard_normal(), 0.0, rates=r))
+            return res
+        got = out()
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(ss, "DRIFT_TOL", 1e300)
+            ref = out()
+        diff = [i for i, (a, b) in enumerate(zip(got, ref)) if a.valid != b.valid]
+        assert not diff, (len(diff), diff[:3], times[1] - times[0])
+
+
+@pytest.mark.parametrize("spc", [33, 100, 1000])
+def test_state_space_wrong_given_rates_under_position_noise_are_implausible(spc):
+    """1 % position noise, heave rates 0.9 x the true ones (C_L about 13 % off): the drift
+    must stand out of the noise's, DRIFT_FACTOR x the residuals' roughness. With 4 (and the
+    clip that broke the noise's telescoping) 19-28 % of the estimates stayed valid; with 3,
+    under 2 % (noise alone stays below 2.7 x the roughness, 10 seeds, 33-1000 a cycle)."""
+    n_cycles = 10 if spc < 1000 else 3
+    clean = given_rates_run(spc, "vel", n_cycles, noise=0.01)
+    wrong = given_rates_run(spc, "vel", n_cycles, noise=0.01, scale=(0.9, 1.0))
+    n_clean = sum(e.valid for e in clean)
+    assert n_clean > 0.7 * len(clean)
+    assert sum(not isinstance(e, RejectedSample) and e.valid for e in wrong) < 0.02 * n_clean
+
+
 @pytest.mark.parametrize("spc", [33, 100, 1000])
 def test_state_space_position_noise_with_given_rates_stays_out_of_the_wake(spc):
     """3 % position noise with the rates and accelerations given: the wake integrates the

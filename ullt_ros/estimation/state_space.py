@@ -115,10 +115,11 @@ RES_WARM = 12
 #: systematic disagreement (rates in other units, of the wrong sign or scale, biased or shifted
 #: in time): the leaky sum of the residuals, in which position noise telescopes, beyond
 #: DRIFT_TOL of the running range and DRIFT_FACTOR x their roughness (the mean change from one
-#: residual to the next, both scaled to the shorter of their two steps: a systematic error
-#: grows with the step, noise does not, so that bursts of steps microseconds apart, whose
-#: residuals alternate between noise and the error, do not count the error as noise):
-#: IMPLAUSIBLE. A scale or
+#: residual to the next, both scaled to the shorter of their two steps, since a systematic
+#: error grows with the step and noise does not, and then to the noise variance of equal
+#: steps: bursts of steps microseconds apart, whose residuals alternate between the noise and
+#: the error, neither count the error as noise nor underrate the noise; noise alone reaches
+#: up to 2.7 x it, 10 seeds, 33 to 1000 samples a cycle): IMPLAUSIBLE. A scale or
 #: time-shift error that moves C_L by a fraction F of its peak drifts by about F / 2.6 of the
 #: range, so 0.02 flags those worth more than about 5 % of C_L (docs/estimation.md §5.3). The
 #: sum's time constant is DRIFT_SCALE time scales of the motion, range / (2 max speed) per
@@ -129,13 +130,15 @@ RES_WARM = 12
 DRIFT_SCALE = 4.0
 DRIFT_TIME_MIN = 10.0
 DRIFT_TOL = 0.02
-DRIFT_FACTOR = 4.0
+DRIFT_FACTOR = 3.0
 #: ... each residual entering the sum clipped to this many times the larger of the residuals'
 #: running mean and the last residual if of the same sign: a kink of the motion misses in one
 #: sample of many (a triangle wave's reversal: up to 2 / (samples a cycle) of the range, which
 #: the sum would hold) and adds little, and a glitch's return cancels it; a systematic error
 #: misses in every sample and is not clipped from its second sample on (a sinusoid's
-#: residuals peak at pi/2 x their mean)
+#: residuals peak at pi/2 x their mean). What the clip cuts comes back with the next residual
+#: if that has the other sign, so position noise still telescopes (without that, noise alone
+#: drifted up to 4.6 x the roughness at 1000 samples a cycle)
 DRIFT_CLIP = 3.0
 #: that many outliers in a row are a real jump of the motion: resynchronise on it
 SPIKE_CONFIRM = 3
@@ -293,6 +296,7 @@ class StateSpaceStepper:
         self._rough = [0.0, 0.0, 0.0]                #   of their change, sample to sample,
         self._res_last = [0.0, 0.0, 0.0]             #   the last one and its step [s],
         self._res_h = [0.0, 0.0, 0.0]
+        self._res_cut = [0.0, 0.0, 0.0]              #   what the clip cut from it,
         self._drift = [0.0, 0.0, 0.0]                #   their leaky sum and its held peak,
         self._drift_peak = [0.0, 0.0, 0.0]
         self._n_res = [0, 0, 0]                      #   residuals and checks while moving,
@@ -312,7 +316,7 @@ class StateSpaceStepper:
         """Channel m's positions-against-rates state, at its first rate after samples without
         (what was learnt of its rates before is stale)."""
         self._env_r[m] = self._res_mean[m] = self._rough[m] = self._res_last[m] = 0.0
-        self._res_h[m] = 0.0
+        self._res_h[m] = self._res_cut[m] = 0.0
         self._drift[m] = self._drift_peak[m] = 0.0
         self._n_res[m] = self._n_moving[m] = 0
 
@@ -521,7 +525,7 @@ class StateSpaceStepper:
             2.0 * h / DRIFT_SCALE
         rm, vm = self._env_r, self._env_v
         drift, peak, rough, last = self._drift, self._drift_peak, self._rough, self._res_last
-        last_h = self._res_h
+        last_h, cut = self._res_h, self._res_cut
         drifting: tuple[int, ...] = ()
         for m in range(3):
             e = res[m]
@@ -536,16 +540,23 @@ class StateSpaceStepper:
             c = last[m] if e * last[m] > 0.0 else 0.0
             c = DRIFT_CLIP * (abs(c) if abs(c) > mean[m] else mean[m])
             mean[m] += w * (abs(e) - mean[m])
-            hl = last_h[m]                           # (the change at the shorter step)
-            if h < hl:
-                d = e - last[m] * (h / hl)
-            elif h > hl > 0.0:
-                d = e * (hl / h) - last[m]
+            hl = last_h[m]                           # (the change at the shorter step, a
+            if h < hl:                               # e_i - b e_i-1; noise n: a n_i - (a + b)
+                b = h / hl                           # n_i-1 + b n_i-2, scaled to the
+                d = (e - last[m] * b) * math.sqrt(6.0 / (1.0 + (1.0 + b) ** 2 + b * b))
+            elif h > hl > 0.0:                       # variance of a = b = 1)
+                b = hl / h
+                d = (e * b - last[m]) * math.sqrt(6.0 / (1.0 + (1.0 + b) ** 2 + b * b))
             else:                                    # (the same step, or the first residual)
                 d = e - last[m]
             rough[m] += w * (abs(d) - rough[m])
             last[m], last_h[m] = e, h
-            e = c if e > c else (-c if e < -c else e)
+            x = cut[m]                               # what the clip cut from the residual
+            if x * e < 0.0:                          # before comes back with this one, of the
+                e = e + x if abs(x) < abs(e) else 0.0    # other sign (noise telescopes)
+            cl = c if e > c else (-c if e < -c else e)
+            cut[m] = e - cl
+            e = cl
             # (the motion's speed: the smaller of the largest given rate and position change
             # per second, so that neither rates too large nor position noise shortens it)
             wd = k_r * (rm[m] if rm[m] < vm[m] else vm[m]) / span
