@@ -9,9 +9,9 @@ the clean run) and the worst of them, |C_L - clean C_L| in % of the clean C_L pe
 estimate that far off is what the positions-against-rates test (docs/estimation.md §5.3) is
 there to prevent. The "drift 1e300" rows are the same with the drift tolerance at 1e300 (the
 per-sample test and the warm-up still on). The "noise" rows add Gaussian position noise of 1 %
-of each amplitude (seeded; the clean run has the same noise, so a cell is what the rates'
-error adds to it), the "bursts" rows also stamp the samples in pairs 20 us apart (values at
-the stamps, one pair every two sample intervals).
+of each amplitude (seeds 0 to --seeds - 1, cells summed over them; the clean run has the same
+noise, so a cell is what the rates' error adds to it), the "bursts" rows also stamp the
+samples in pairs 20 us apart (values at the stamps, one pair every two sample intervals).
 """
 import argparse
 import math
@@ -28,7 +28,8 @@ from ullt_ros.estimation.state_space import StateSpaceModel
 CHORD, U, H0, A0, PHASE = 0.1, 0.5, 0.05, math.radians(5.0), 1.0
 #: fault: (heave rate scale, pitch rate scale, bias x peak rate, shift in samples, backward
 #: difference of the positions instead of the rates)
-FAULTS = {"heave x0.9": (0.9, 1, 0, 0, False), "heave x0.95": (0.95, 1, 0, 0, False),
+FAULTS = {"heave x0.9": (0.9, 1, 0, 0, False), "heave x1.1": (1.1, 1, 0, 0, False),
+          "heave x0.95": (0.95, 1, 0, 0, False),
           "heave x1.5": (1.5, 1, 0, 0, False), "sign": (-1, -1, 0, 0, False),
           "pitch deg/s": (1, 180 / math.pi, 0, 0, False), "bias 5 %": (1, 1, 0.05, 0, False),
           "1/2 step early": (1, 1, 0, 0.5, False), "1 step late": (1, 1, 0, -1.0, False),
@@ -42,14 +43,14 @@ def motion(t, omega):
             (-H0 * omega ** 2 * c1, -A0 * omega ** 2 * c2, 0.0))
 
 
-def run(parts, k, spc, give, fault=None, noise=0.0, bursts=False):
+def run(parts, k, spc, give, fault=None, noise=0.0, bursts=False, seed=7):
     wing, table, model = parts
     omega = 2 * U * k / CHORD
     dt = 2 * math.pi / omega / spc
     est = LoadEstimator(EstimatorConfig(wing, speed=U, mode="state_space"), table=table,
                         model=model)
     sh, sp, bias, shift, backward = fault or (1, 1, 0, 0, False)
-    rng = np.random.default_rng(7)
+    rng = np.random.default_rng(seed)
     out, prev = [], (-dt, motion(-dt, omega)[0])
     for i in range((3 if spc >= 1000 else 10) * spc):
         t = (i - i % 2) * dt + (i % 2) * 20e-6 if bursts else i * dt
@@ -69,23 +70,26 @@ def run(parts, k, spc, give, fault=None, noise=0.0, bursts=False):
     return out
 
 
-def row(parts, k, spc, give, **kw):
-    clean = run(parts, k, spc, give, **kw)
-    peak = max(abs(e.CL) for e in clean[-spc:] if e is not None)
-    n_clean = sum(e is not None and e.valid for e in clean)
-    cells = []
-    for fault in FAULTS.values():
-        out = run(parts, k, spc, give, fault, **kw)
-        off = [abs(a.CL - b.CL) / peak for a, b in zip(out, clean)
-               if a is not None and b is not None and a.valid and b.valid]
-        cells.append(f"{len(off):5d}/{n_clean:<5d}{100 * max(off, default=0.0):5.1f}%")
-    return cells
+def row(parts, k, spc, give, seeds=(7,), **kw):
+    n_clean, n_off, worst = 0, [0] * len(FAULTS), [0.0] * len(FAULTS)
+    for seed in seeds:
+        clean = run(parts, k, spc, give, seed=seed, **kw)
+        peak = max(abs(e.CL) for e in clean[-spc:] if e is not None)
+        n_clean += sum(e is not None and e.valid for e in clean)
+        for j, fault in enumerate(FAULTS.values()):
+            out = run(parts, k, spc, give, fault, seed=seed, **kw)
+            off = [abs(a.CL - b.CL) / peak for a, b in zip(out, clean)
+                   if a is not None and b is not None and a.valid and b.valid]
+            n_off[j] += len(off)
+            worst[j] = max(worst[j], max(off, default=0.0))
+    return [f"{n:5d}/{n_clean:<5d}{100 * w:5.1f}%" for n, w in zip(n_off, worst)]
 
 
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--k", type=float, nargs="+", default=[0.4, 0.1])
     p.add_argument("--spc", type=int, nargs="+", default=[20, 33, 100, 1000])
+    p.add_argument("--seeds", type=int, default=4, help="noise seeds of the noise rows")
     args = p.parse_args()
     wing = Wing.rectangular(3, CHORD)
     table = TransferTable.build(wing, stations=EstimatorConfig(wing).stations)
@@ -99,11 +103,13 @@ def main():
             for give in ("vel", "both"):
                 print(f"{k:5.2f} {spc:5d} {give:>5s} " + " ".join(row(parts, k, spc, give)),
                       flush=True)
+    seeds = tuple(range(args.seeds))
     for name, kw in (("noise", dict(noise=0.01)), ("bursts", dict(noise=0.01, bursts=True))):
-        print(f"{name} (position noise 1 % of the amplitude), k 0.4, vel:")
+        print(f"{name} (position noise 1 % of the amplitude, seeds 0-{seeds[-1]} summed), "
+              "k 0.4, vel:")
         for spc in args.spc:
             print(f"{0.4:5.2f} {spc:5d} {'vel':>5s} "
-                  + " ".join(row(parts, 0.4, spc, "vel", **kw)), flush=True)
+                  + " ".join(row(parts, 0.4, spc, "vel", seeds=seeds, **kw)), flush=True)
     tol = ss.DRIFT_TOL
     ss.DRIFT_TOL = 1e300
     try:

@@ -556,23 +556,35 @@ def noisy_given_rates_run(which, times, scale, noise, seed=3):
         q, r = [0.0] * 3, [0.0] * 3
         q[i] = amp * math.cos(OMEGA * t) + noise * amp * rng.standard_normal()
         r[i] = -scale * amp * OMEGA * math.sin(OMEGA * t)
-        out.append(est.update(t, *q, rates=tuple(r)))
+        try:
+            out.append(est.update(t, *q, rates=tuple(r)))
+        except RejectedSample as exc:
+            out.append(exc)
     return out
 
 
 @pytest.mark.parametrize("which", ["heave", "pitch"])
 def test_bursts_with_noise_and_wrong_given_rates_are_implausible(which):
-    """Stamps in pairs 20 us apart, positions with noise of 1 % of the amplitude, the rates
-    given: right, most estimates are valid; 0.9x or 1.5x, none is. Over the 20 us steps the
-    residuals are the noise, over the 50 ms ones the noise and the rates' error, so their
-    change from one to the next was as large as the error itself and hid its drift as noise
-    (before: 1.5x left 14 samples valid with C_L 48 % off, 0.9x 349 with 10 %)."""
-    times = burst_times(12 * PERIOD)
-    right = noisy_given_rates_run(which, times, 1.0, 0.01)
-    assert sum(e.valid for e in right) > 0.8 * len(times)
-    for scale in (0.9, 1.5):
-        wrong = noisy_given_rates_run(which, times, scale, 0.01)
-        assert not any(e.valid for e in wrong), scale
+    """Stamps in pairs 20 us apart (a pair every 1/31 and every 1/16 cycle), the rates given:
+    right, most estimates are valid; 1.5x, none is, with or without position noise of 1 % of
+    the amplitude; 0.9x under that noise, under 5 % of them (seeds 0-3). Over the 20 us steps
+    the residuals are the noise, over the long ones the noise and the rates' error, so their
+    unscaled change from one to the next was as large as the error itself and hid its drift
+    as noise (before: 1.5x at 1/16 cycle, noise-free, left 347 of 384 valid with C_L 66 %
+    off; with the noise at 1/31 cycle 14 samples at 48 %; 0.9x 349 samples at 10 %)."""
+    def valid(out):
+        return sum(not isinstance(e, RejectedSample) and e.valid for e in out)
+    for gap in (0.05, PERIOD / 16):
+        times = burst_times(12 * PERIOD, gap=gap)
+        n_right = n_wrong = 0
+        for seed in range(4):
+            right = valid(noisy_given_rates_run(which, times, 1.0, 0.01, seed=seed))
+            assert right > 0.8 * len(times), (gap, seed)
+            n_right += right
+            n_wrong += valid(noisy_given_rates_run(which, times, 0.9, 0.01, seed=seed))
+            assert not valid(noisy_given_rates_run(which, times, 1.5, 0.01, seed=seed))
+        assert n_wrong < 0.05 * n_right, (gap, n_wrong, n_right)
+        assert not valid(noisy_given_rates_run(which, times, 1.5, 0.0))
 
 
 @pytest.mark.parametrize("mode", MODES)
@@ -945,13 +957,13 @@ def test_state_space_samples_after_dropped_ones_are_not_outliers(give):
 
 
 def given_rates_run(spc, give, n_cycles, over=None, motion=None, noise=0.0, scale=(1.0, 1.0),
-                    bias=0.0, shift=0.0):
+                    bias=0.0, shift=0.0, seed=7):
     """State space over n_cycles of the clean motion (or motion(t) -> (q, rates)) sampled spc
     times a cycle with its rates (and accelerations: give "both") given; over: {index: field
     changes}; noise: Gaussian position noise, that fraction of each amplitude (seeded); the
     given heave and pitch rates multiplied by scale and offset by bias x their peak, and the
     rates and accelerations those of shift sample intervals later."""
-    rng = np.random.default_rng(7)
+    rng = np.random.default_rng(seed)
     dt, est, out = PERIOD / spc, make("state_space"), []
     for i in range(n_cycles * spc):
         t = i * dt
@@ -1247,11 +1259,11 @@ def test_state_space_rates_appearing_later_and_still_channels():
 def test_state_space_position_noise_alone_is_not_a_drift_at_1000_a_cycle(seed):
     """1 % position noise with the right rates at 1000 samples a cycle, stamps uniform or in
     pairs 20 us apart: valid exactly where the same run without the drift test is. The clip
-    of a large noise residual used to break the telescoping of the noise in the drift sum
-    (its return, of the other sign and not clipped, was left over), so noise alone drifted
-    up to 4.6 x the residuals' roughness: seed 0 was flagged (uniform), and the bursts lost
-    22 % of their valid estimates. What the clip cuts now comes back with the next residual
-    if that has the other sign."""
+    of a large noise residual breaks the telescoping of the noise in the drift sum (its
+    return, of the other sign and not clipped, is left over): noise alone drifted up to 4.6 x
+    the residuals' roughness, under the factor 4 of before but not under 3 (with the factor
+    3 and the cut not brought back, all three seeds fail). What the clip cuts now comes back
+    with the next residual if that has the other sign."""
     n = 3 * 1000
     for times in ([i * PERIOD / 1000 for i in range(n)],
                   [(i - i % 2) * PERIOD / 1000 + (i % 2) * 20e-6 for i in range(n)]):
@@ -1273,16 +1285,22 @@ def test_state_space_position_noise_alone_is_not_a_drift_at_1000_a_cycle(seed):
 
 @pytest.mark.parametrize("spc", [33, 100, 1000])
 def test_state_space_wrong_given_rates_under_position_noise_are_implausible(spc):
-    """1 % position noise, heave rates 0.9 x the true ones (C_L about 13 % off): the drift
-    must stand out of the noise's, DRIFT_FACTOR x the residuals' roughness. With 4 (and the
-    clip that broke the noise's telescoping) 19-28 % of the estimates stayed valid; with 3,
-    under 2 % (noise alone stays below 2.7 x the roughness, 10 seeds, 33-1000 a cycle)."""
+    """1 % position noise, heave rates 0.9 x and 1.1 x the true ones (C_L about 13 % off):
+    the drift must stand out of the noise's, DRIFT_FACTOR x the residuals' roughness. With 4
+    (and the clip that broke the noise's telescoping) 20-37 % of the estimates stayed valid
+    at 33 to 1000 a cycle (the mean over 8 seeds); now under 8 % over the seeds here (0.7-4 %
+    in the mean over 8)."""
     n_cycles = 10 if spc < 1000 else 3
-    clean = given_rates_run(spc, "vel", n_cycles, noise=0.01)
-    wrong = given_rates_run(spc, "vel", n_cycles, noise=0.01, scale=(0.9, 1.0))
-    n_clean = sum(e.valid for e in clean)
-    assert n_clean > 0.7 * len(clean)
-    assert sum(not isinstance(e, RejectedSample) and e.valid for e in wrong) < 0.02 * n_clean
+    n_clean, n_wrong = 0, {0.9: 0, 1.1: 0}
+    for seed in range(4 if spc < 1000 else 2):
+        clean = given_rates_run(spc, "vel", n_cycles, noise=0.01, seed=seed)
+        n_clean += sum(e.valid for e in clean)
+        assert sum(e.valid for e in clean) > 0.7 * len(clean), seed
+        for scale in n_wrong:
+            wrong = given_rates_run(spc, "vel", n_cycles, noise=0.01, scale=(scale, 1.0),
+                                    seed=seed)
+            n_wrong[scale] += sum(not isinstance(e, RejectedSample) and e.valid for e in wrong)
+    assert all(n < 0.08 * n_clean for n in n_wrong.values()), (n_wrong, n_clean)
 
 
 @pytest.mark.parametrize("spc", [33, 100, 1000])

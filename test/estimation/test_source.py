@@ -73,6 +73,33 @@ def test_a_stalled_node_keeps_its_source():
     assert lock.frame_id == "wing" and lock.rejected == 200
 
 
+def test_a_stall_right_after_the_other_frame_keeps_the_source():
+    """The same stall, but the last sample before it was the other frame's (its clock had
+    started): the stall's silence is not counted, so its backlog coming first does not take
+    the lock (before, it did at once: seen in CI, test_sources over DDS with a core hogged).
+    Without the locked source after the stall, the other frame is taken RELEASE_AFTER later."""
+    def stalled():
+        lock = SourceLock()
+        for i in range(100):
+            lock.check(_s("wing", i), i * 1e-3)
+            with pytest.raises(RejectedSample):
+                lock.check(_s("sim_b", i), i * 1e-3 + 5e-4)
+        return lock, 0.0995 + RELEASE_AFTER + 1.0
+    lock, resume = stalled()
+    for i in range(100, 200):
+        with pytest.raises(RejectedSample):
+            lock.check(_s("sim_b", i), resume + (i - 100) * 2e-6)
+    lock.check(_s("wing", 200), resume + 1e-3)
+    assert lock.frame_id == "wing"
+    lock, resume = stalled()                      # the locked source does not come back
+    with pytest.raises(RejectedSample):
+        lock.check(_s("sim_b", 100), resume)
+    with pytest.raises(RejectedSample):
+        lock.check(_s("sim_b", 101), resume + 0.99 * RELEASE_AFTER)
+    lock.check(_s("sim_b", 102), resume + 1.01 * RELEASE_AFTER)
+    assert lock.frame_id == "sim_b"
+
+
 def test_rejections_do_not_keep_the_lock_alive():
     """Only the locked source's own samples refresh it: a flood of another frame does not
     keep a dead source locked."""

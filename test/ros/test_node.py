@@ -341,9 +341,13 @@ def drv(ros):
         if not ok:
             _fail_with_logs("drv did not come up", proc)
 
+        sent = [0.0]
+
         def answered():                          # a round trip: the node's reader and its
-            if not d.answers:                    # answers' writer have matched too (a
-                d.good(1)                        # sample until one is answered)
+            now = time.monotonic()               # answers' writer have matched too (a
+            if not d.answers and now - sent[0] > 0.1:      # sample every 0.1 s until one
+                d.good(1)                                  # is answered)
+                sent[0] = now
             return bool(d.answers)
         if not spin_until(ros.node, answered, 30):
             _fail_with_logs("drv did not answer", proc)

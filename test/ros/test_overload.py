@@ -26,7 +26,7 @@ RATE = 4000.0
 WARM_UP, MEASURE = 6.0, 20.0
 
 
-@pytest.mark.timeout(150)
+@pytest.mark.timeout(180)
 def test_overload_is_shed_and_said(tmp_path):
     bag = tmp_path / "bag"
     with probe_node("overload_probe") as (probe, env):

@@ -104,7 +104,8 @@ def test_second_publisher_is_not_merged_in(ros):
             {k: len(v) for k, v in answers.items()}
         node.until(lambda: b_stamps[-1] in answers["all"], 10)  # merged: may reject some
         # the received counts settled (the diagnostics can lag the last samples)
-        node.until(lambda: all(len(d) > 2 and d[-1].get("received") == d[-2].get("received")
+        node.until(lambda: all(len(d) > 2 and d[-1].get("received") is not None
+                               and d[-1].get("received") == d[-2].get("received")
                                for d in diag.values()), 15)
     finally:
         for p in procs.values():

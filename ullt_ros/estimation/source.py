@@ -9,9 +9,11 @@ info), so a source is told by what the samples carry:
   frame are rejected (``other_source``). When another frame has been rejected for
   ``release_after`` seconds (arrival time) with no sample of the locked source in between, the
   lock passes to it (a restarted simulator with another frame is taken up). Each frame's clock
-  starts at its own first rejection, not at the locked source's last sample: a node that was stopped
-  (a stall of its process or of the machine) and finds both sources' samples waiting keeps
-  its source, since the locked source's backlog arrives within the release time.
+  starts at its own first rejection, not at the locked source's last sample, and does not run
+  while no sample of any frame arrives for ``release_after`` or longer: a node that was
+  stopped (a stall of its process or of the machine) and finds both sources' samples waiting
+  keeps its source, since the locked source's backlog arrives within the release time, even
+  when the other frame's clock had started just before the stall.
 * two sources with the same frame: their stamps interleave (out of order, repeated or
   jumping). The estimator rejects the samples behind its track (``out_of_order``,
   ``repeated_stamp``) and holds, then forgets, those ahead (a stamp jump it does not follow),
@@ -51,6 +53,7 @@ class SourceLock:
         # per other frame, its first rejection since the locked source's last sample (at most
         # MAX_CLOCKS frames: garbage frame ids cannot grow it)
         self._since: dict[str, float] = {}
+        self._last: float | None = None      # arrival of the last sample of any frame
 
     def check(self, sample: Sample, now: float) -> None:
         """Raise ``RejectedSample('other_source')`` if ``sample`` (arrived at ``now`` [s],
@@ -58,6 +61,11 @@ class SourceLock:
         if self.policy == "all":
             return
         frame = sample.frame_id
+        last, self._last = self._last, now
+        if last is not None and now - last >= self.release_after and self._since:
+            gap = now - last                     # no input at all (a stall): says nothing of
+            for f in self._since:                # which source is alive, so it is not counted
+                self._since[f] += gap
         if self.frame_id is None or frame == self.frame_id:
             self.frame_id = frame
             if self._since:

@@ -467,10 +467,12 @@ class StateSpaceStepper:
         ``STEP_TOL`` sample steps, ``RES_FACTOR`` x the residuals' running mean and
         ``RATES_FLOOR`` of the bound: True (a glitch; nothing changed). For an accepted sample,
         the leaky sum of the signed residuals (each clipped to ``DRIFT_CLIP`` x the larger of
-        their mean and the last if of its sign; time constant ``DRIFT_SCALE`` motion time
-        scales) is the
+        their mean and the last if of its sign, what was cut coming back with the next residual
+        if that has the other sign; time constant ``DRIFT_SCALE`` motion time scales) is the
         positions' drift from the integral of the rates; its held peak beyond ``DRIFT_TOL`` of
-        the range, ``DRIFT_FACTOR`` x the residuals' roughness and the floor means rates
+        the range, ``DRIFT_FACTOR`` x the residuals' roughness (their change from one to the
+        next at the shorter of the two steps, scaled to the noise variance of equal steps) and
+        the floor means rates
         systematically wrong (units, sign, scale, bias, time shift): ``_drifting`` (the
         estimates are IMPLAUSIBLE), from the first residual on. A channel still at the last
         sample (range within the floor), or at the one before, is not checked: its move from
@@ -529,7 +531,8 @@ class StateSpaceStepper:
         drifting: tuple[int, ...] = ()
         for m in range(3):
             e = res[m]
-            if e is None:
+            if e is None:                            # (not judged: no cut to bring back)
+                cut[m] = 0.0
                 continue
             span = hi[m] - lo[m]
             checked[m] = 1
@@ -540,13 +543,15 @@ class StateSpaceStepper:
             c = last[m] if e * last[m] > 0.0 else 0.0
             c = DRIFT_CLIP * (abs(c) if abs(c) > mean[m] else mean[m])
             mean[m] += w * (abs(e) - mean[m])
-            hl = last_h[m]                           # (the change at the shorter step, a
-            if h < hl:                               # e_i - b e_i-1; noise n: a n_i - (a + b)
-                b = h / hl                           # n_i-1 + b n_i-2, scaled to the
-                d = (e - last[m] * b) * math.sqrt(6.0 / (1.0 + (1.0 + b) ** 2 + b * b))
-            elif h > hl > 0.0:                       # variance of a = b = 1)
-                b = hl / h
-                d = (e * b - last[m]) * math.sqrt(6.0 / (1.0 + (1.0 + b) ** 2 + b * b))
+            hl = last_h[m]                           # (the change at the shorter step: for
+            if h != hl and hl > 0.0:                 # noise n, e_i - b e_i-1 is n_i - (1 + b)
+                if h < hl:                           # n_i-1 + b n_i-2, scaled to the
+                    b = h / hl                       # variance of equal steps, b = 1)
+                    d = e - last[m] * b
+                else:
+                    b = hl / h
+                    d = e * b - last[m]
+                d *= math.sqrt(6.0 / (1.0 + (1.0 + b) ** 2 + b * b))
             else:                                    # (the same step, or the first residual)
                 d = e - last[m]
             rough[m] += w * (abs(d) - rough[m])
