@@ -489,17 +489,26 @@ def reference(which, k=K):
     return solver.solve(k, pitch(0.25), stations=tab.stations).CL * A0
 
 
-def single_mode_run(which, times, give, mode="state_space", omega=OMEGA):
-    """Heave h0 cos(wt) alone, or pitch a0 cos(wt) alone, with rates / accels per give."""
+def single_mode_run(which, times, give, mode="state_space", omega=OMEGA, scale=1.0, noise=0.0,
+                    seed=3):
+    """Heave h0 cos(wt) alone, or pitch a0 cos(wt) alone, with rates / accels per give; the
+    given rates scale x the true ones, the positions with Gaussian noise of that fraction of
+    the amplitude (seeded). Refused samples are returned as their RejectedSample."""
+    rng = np.random.default_rng(seed)
     est = make(mode)
     i, amp = (0, H0) if which == "heave" else (1, A0)
     out = []
     for t in times:
         c, s = math.cos(omega * t), math.sin(omega * t)
         q, r, a = [0.0] * 3, [0.0] * 3, [0.0] * 3
-        q[i], r[i], a[i] = amp * c, -amp * omega * s, -amp * omega ** 2 * c
-        out.append(est.update(t, *q, rates=tuple(r) if give in ("vel", "both") else None,
-                              accels=tuple(a) if give == "both" else None))
+        q[i], r[i], a[i] = amp * c, -scale * amp * omega * s, -amp * omega ** 2 * c
+        if noise:
+            q[i] += noise * amp * rng.standard_normal()
+        try:
+            out.append(est.update(t, *q, rates=tuple(r) if give in ("vel", "both") else None,
+                                  accels=tuple(a) if give == "both" else None))
+        except RejectedSample as exc:
+            out.append(exc)
     return out
 
 
@@ -546,23 +555,6 @@ def test_bursts_values_at_stamps(which, give, mode):
     assert abs(abs(ratio) - 1) < 0.02 and abs(math.degrees(np.angle(ratio))) < 2.0
 
 
-def noisy_given_rates_run(which, times, scale, noise, seed=3):
-    """State space, heave or pitch alone, the positions with Gaussian noise of that fraction
-    of the amplitude and the given rates scale x the true ones."""
-    rng = np.random.default_rng(seed)
-    est, out = make("state_space"), []
-    i, amp = (0, H0) if which == "heave" else (1, A0)
-    for t in times:
-        q, r = [0.0] * 3, [0.0] * 3
-        q[i] = amp * math.cos(OMEGA * t) + noise * amp * rng.standard_normal()
-        r[i] = -scale * amp * OMEGA * math.sin(OMEGA * t)
-        try:
-            out.append(est.update(t, *q, rates=tuple(r)))
-        except RejectedSample as exc:
-            out.append(exc)
-    return out
-
-
 @pytest.mark.parametrize("which", ["heave", "pitch"])
 def test_bursts_with_noise_and_wrong_given_rates_are_implausible(which):
     """Stamps in pairs 20 us apart (a pair every 1/31 and every 1/16 cycle), the rates given:
@@ -578,13 +570,15 @@ def test_bursts_with_noise_and_wrong_given_rates_are_implausible(which):
         times = burst_times(12 * PERIOD, gap=gap)
         n_right = n_wrong = 0
         for seed in range(4):
-            right = valid(noisy_given_rates_run(which, times, 1.0, 0.01, seed=seed))
+            right = valid(single_mode_run(which, times, "vel", noise=0.01, seed=seed))
             assert right > 0.8 * len(times), (gap, seed)
             n_right += right
-            n_wrong += valid(noisy_given_rates_run(which, times, 0.9, 0.01, seed=seed))
-            assert not valid(noisy_given_rates_run(which, times, 1.5, 0.01, seed=seed))
+            n_wrong += valid(single_mode_run(which, times, "vel", scale=0.9, noise=0.01,
+                                             seed=seed))
+            assert not valid(single_mode_run(which, times, "vel", scale=1.5, noise=0.01,
+                                                 seed=seed))
         assert n_wrong < 0.05 * n_right, (gap, n_wrong, n_right)
-        assert not valid(noisy_given_rates_run(which, times, 1.5, 0.0))
+        assert not valid(single_mode_run(which, times, "vel", scale=1.5))
 
 
 @pytest.mark.parametrize("mode", MODES)
@@ -957,16 +951,17 @@ def test_state_space_samples_after_dropped_ones_are_not_outliers(give):
 
 
 def given_rates_run(spc, give, n_cycles, over=None, motion=None, noise=0.0, scale=(1.0, 1.0),
-                    bias=0.0, shift=0.0, seed=7):
+                    bias=0.0, shift=0.0, seed=7, times=None):
     """State space over n_cycles of the clean motion (or motion(t) -> (q, rates)) sampled spc
     times a cycle with its rates (and accelerations: give "both") given; over: {index: field
     changes}; noise: Gaussian position noise, that fraction of each amplitude (seeded); the
     given heave and pitch rates multiplied by scale and offset by bias x their peak, and the
-    rates and accelerations those of shift sample intervals later."""
+    rates and accelerations those of shift sample intervals later; times: the stamps [s]
+    instead of i / spc cycles."""
     rng = np.random.default_rng(seed)
     dt, est, out = PERIOD / spc, make("state_space"), []
     for i in range(n_cycles * spc):
-        t = i * dt
+        t = i * dt if times is None else times[i]
         if motion is None:
             q = kin(t)[0]
             _, r, a = kin(t + shift * dt, give)
@@ -1267,18 +1262,10 @@ def test_state_space_position_noise_alone_is_not_a_drift_at_1000_a_cycle(seed):
     n = 3 * 1000
     for times in ([i * PERIOD / 1000 for i in range(n)],
                   [(i - i % 2) * PERIOD / 1000 + (i % 2) * 20e-6 for i in range(n)]):
-        def out(times=times):
-            rng = np.random.default_rng(seed)
-            est, res = make("state_space"), []
-            for t in times:
-                q, r, _ = kin(t, "vel")
-                res.append(est.update(t, q[0] + 0.01 * H0 * rng.standard_normal(),
-                                      q[1] + 0.01 * A0 * rng.standard_normal(), 0.0, rates=r))
-            return res
-        got = out()
+        got = given_rates_run(1000, "vel", 3, noise=0.01, seed=seed, times=times)
         with pytest.MonkeyPatch.context() as mp:
             mp.setattr(ss, "DRIFT_TOL", 1e300)
-            ref = out()
+            ref = given_rates_run(1000, "vel", 3, noise=0.01, seed=seed, times=times)
         diff = [i for i, (a, b) in enumerate(zip(got, ref)) if a.valid != b.valid]
         assert not diff, (len(diff), diff[:3], times[1] - times[0])
 

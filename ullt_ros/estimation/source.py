@@ -61,11 +61,11 @@ class SourceLock:
         if self.policy == "all":
             return
         frame = sample.frame_id
-        last, self._last = self._last, now
-        if last is not None and now - last >= self.release_after and self._since:
-            gap = now - last                     # no input at all (a stall): says nothing of
-            for f in self._since:                # which source is alive, so it is not counted
-                self._since[f] += gap
+        gap = 0.0 if self._last is None else now - self._last
+        self._last = now
+        if gap >= self.release_after and self._since:   # no input at all (a stall): says
+            for f in self._since:                # nothing of which source is alive, so it is
+                self._since[f] += gap            # not counted
         if self.frame_id is None or frame == self.frame_id:
             self.frame_id = frame
             if self._since:

@@ -289,7 +289,6 @@ class StateSpaceStepper:
         self._env_v = [0.0, 0.0, 0.0]                #   the largest |q change| / dt [1/s]
         self._t_env = 0.0
         self._still = [2, 2, 2]                      # channel still (see _envelope)
-        self._moving = [False, False, False]         # the channel moved at this sample
         self._checked = [2, 2, 2]                    #   and was checked: 1; not judged: 0
         self._env_r = [0.0, 0.0, 0.0]                # per channel: the largest |given rate|,
         self._res_mean = [0.0, 0.0, 0.0]             #   the running mean of the residuals,
@@ -366,8 +365,8 @@ class StateSpaceStepper:
                 self._suspect -= 1
                 status |= _IMPLAUSIBLE
         self._complete = complete
-        if given:                                    # the motion's range, for _rates_disagree
-            self._envelope(t, q, ts, rates)
+        young = given and self._envelope(t, q, ts, rates)   # (the motion's range, for
+                                                            # _rates_disagree)
         self.rates = r                               # du/dt, for the power
         self._acc = acc
         r = (r[0] * ts, r[1] * ts, r[2] * ts)          # u' = du/ds
@@ -405,21 +404,9 @@ class StateSpaceStepper:
         if given:
             if self._drifting:                       # the given rates are systematically wrong
                 status |= _IMPLAUSIBLE
-            elif self._young(rates):                 # ... or not watched long enough to tell
+            elif young:                              # ... or not watched long enough to tell
                 status |= _WARMING_UP
         return out, status
-
-    def _young(self, rates) -> bool:
-        """A channel whose rate is given moves (its position or its given rate), but the test
-        has not yet watched it move for ``RES_WARM`` checks (a drift of wrong rates builds up
-        over the samples in which the channel moves), including its first rate after samples
-        without. A still channel's move from rest, such as a step, is not the rates test's,
-        and a channel that does not move cannot drift."""
-        n, mv, judged = self._n_moving, self._moving, self._checked
-        for m in range(3):                           # (judged 0: a still channel at the check)
-            if n[m] < RES_WARM and mv[m] and judged[m] and rates[m] == rates[m]:
-                return True
-        return False
 
     def _outlier_test(self, t, q, rates=None, accels=None, ts=1.0) -> None:
         """Raise ``RejectedSample("outlier")`` if q is farther from the linear extrapolation of
@@ -507,20 +494,15 @@ class StateSpaceStepper:
                     or ae <= RES_FACTOR * mean[m]) and n[m] >= RES_WARM:
                 return True
             res.append(e)
-        # accepted (a refused sample changed nothing): a channel's first rate after samples
-        # without starts its state afresh, unjudged; a NaN rate makes the next one a first
-        for m in range(3):
-            if rates[m] != rates[m]:
-                fresh[m] = True
-            elif fresh[m]:
-                fresh[m] = False
-                self._forget_rates(m)
-        # the residuals' running mean (their typical size with this stream's noise),
-        # roughness (their change from sample to sample: noise, not a smooth systematic error)
-        # and drift (their leaky sum: position noise telescopes, a scale error accumulates)
+        # accepted (a refused sample changed nothing): the residuals' running mean (their
+        # typical size with this stream's noise), roughness (their change from sample to
+        # sample: noise, not a smooth systematic error) and drift (their leaky sum: position
+        # noise telescopes, a scale error accumulates)
         # (the wake integrates the given rates of the channels checked, once warm)
-        self._wake_res = tuple(0.0 if e is None or n[m] < RES_WARM else e
-                               for m, e in enumerate(res))
+        e0, e1, e2 = res
+        self._wake_res = (0.0 if e0 is None or n[0] < RES_WARM else e0,
+                          0.0 if e1 is None or n[1] < RES_WARM else e1,
+                          0.0 if e2 is None or n[2] < RES_WARM else e2)
         # the sum's decay per sample: h over DRIFT_SCALE time scales (hi - lo) / (2 max speed),
         # within h / DRIFT_TIME_MIN and h / ENV_DECAY (reduced time)
         w_slow, w_fast, k_r = h / (ts * ENV_DECAY), min(1.0, h / (ts * DRIFT_TIME_MIN)), \
@@ -531,8 +513,13 @@ class StateSpaceStepper:
         drifting: tuple[int, ...] = ()
         for m in range(3):
             e = res[m]
-            if e is None:                            # (not judged: no cut to bring back)
-                cut[m] = 0.0
+            if e is None:                            # not judged: no cut to bring back; a
+                cut[m] = 0.0                         # first rate after samples without starts
+                if rates[m] != rates[m]:             # its channel's state afresh, and a NaN
+                    fresh[m] = True                  # rate makes the next one a first
+                elif fresh[m]:
+                    fresh[m] = False
+                    self._forget_rates(m)
                 continue
             span = hi[m] - lo[m]
             checked[m] = 1
@@ -674,28 +661,32 @@ class StateSpaceStepper:
                 W[2] = R / R[-1]
         return W
 
-    def _envelope(self, t, q, ts, rates) -> None:
+    def _envelope(self, t, q, ts, rates) -> bool:
         """After each accepted sample with rates: the running range of q per channel, each bound
         relaxing toward q with the time constant ``ENV_DECAY`` (reduced time), so that a motion
         that stops is forgotten over a few cycles; the running largest |change of q| per second
         and |given rate|, relaxing alike; whether each channel is still (range within
         ``RATES_FLOOR`` of the bound) and whether it moved since the last sample (its position
-        beyond that floor, or its given rate not 0), counted for ``_young`` if checked."""
+        beyond that floor, or its given rate not 0), counted if checked.
+
+        Returns whether the estimate is young: a channel whose rate is given moves, but the
+        test has not yet watched it move for ``RES_WARM`` checks (a drift of wrong rates builds
+        up over the samples in which the channel moves), including its first rate after
+        samples without. A still channel's move from rest, such as a step, is not the rates
+        test's (not judged, ``_checked`` 0), and a channel that does not move cannot drift."""
         lo, hi, still, fl = self._env_lo, self._env_hi, self._still, self._rfloor
-        prev = self._prev
-        if not lo or prev is None:
-            lo[:], hi[:] = list(q), list(q)
+        checked, n_mv = self._checked, self._n_moving
+        if not lo:
+            lo[:], hi[:] = q, q
             self._t_env = t
-            for m in range(3):
-                r = rates[m]
-                self._moving[m] = r == r and r != 0.0
-            return
-        t0, q0 = prev[0], prev[1]
+            return any(r == r and r != 0.0 and checked[m] and n_mv[m] < RES_WARM
+                       for m, r in enumerate(rates))
+        t0, q0 = self._prev[0], self._prev[1]
         dt = t - t0
         w = min(1.0, (t - self._t_env) / (ts * ENV_DECAY))
         self._t_env = t
-        rm, vm, moving, checked, n_mv = (self._env_r, self._env_v, self._moving, self._checked,
-                                         self._n_moving)
+        rm, vm = self._env_r, self._env_v
+        young = False
         for m in range(3):
             x = q[m]
             lo[m] = x if x < lo[m] else lo[m] + w * (x - lo[m])
@@ -704,15 +695,18 @@ class StateSpaceStepper:
             v = d / dt
             vm[m] = v if v > vm[m] else vm[m] + w * (v - vm[m])
             r = rates[m]
-            moving[m] = mv = d > fl[m] or (r == r and r != 0.0)
+            mv = d > fl[m] or (r == r and r != 0.0)
             if r == r:                               # (NaN: not given)
+                if mv and checked[m]:
+                    if checked[m] == 1:
+                        n_mv[m] += 1
+                    young = young or n_mv[m] < RES_WARM
                 r = abs(r)
                 rm[m] = r if r > rm[m] else rm[m] + w * (r - rm[m])
-            if mv and checked[m] == 1:
-                n_mv[m] += 1
             # still: 2 (not checked); the sample after it moved: 1 (not checked either, a return
             # from a move of one sample); then 0 (checked)
             still[m] = 2 if hi[m] - lo[m] <= fl[m] else (still[m] - 1 if still[m] else 0)
+        return young
 
     def _startup(self, q, r, a, ds, complete) -> int:
         """WARMING_UP until the start-up transient is below ``STARTUP_DECAY`` (see
