@@ -2,7 +2,7 @@
 stream and per chunk, through the output process's own Rerun path (prints figures, asserts
 nothing).
 
-Run: .venv/bin/python bench/bench_rerun_memory.py [--minutes 10] [--warm-up 1]
+Run: .venv/bin/python bench/bench_rerun_memory.py [--minutes 10] [--warm-up 1] [--no-footer]
 
 ``RerunLog("save")`` is fed the WingLoads of ``bench_replay.synthetic_loads`` (32 stations,
 every sample valid) as the output process feeds it: ``log_loads`` in runs of 20 messages (20 ms
@@ -12,14 +12,14 @@ Rerun's allocator returns freed pages at once), as it does. Sample time runs fas
 time here (nothing waits), so an hour of 1 kHz takes a few minutes. After --warm-up minutes of
 sample time the anonymous resident memory (RssAnon) is sampled every 10 s of sample time;
 printed: its least-squares slope per minute of 1 kHz sample time, the chunks sent
-(``send_columns`` calls, counted on the real stream) and the growth per chunk sent. The writer
-keeps a footer index entry per chunk until the file is closed, which is why the chunks are few
-(``SAVE_PERIOD``, ``SAVE_SERIES_PERIOD``, ``batch_rows``, traded against ``rerun rrd verify``
-time), but it is not the whole growth: with half the chunks (periods 8 s and 20 s) the slope
-stayed at +0.12 MB/min (17 Dec 2026), and tracemalloc sees no Python object grow. Nor is it
-pyarrow's: its pool holds 0 MB between chunks, and ``--env ARROW_DEFAULT_MEMORY_POOL=system``
-gave +0.10 against +0.14 MB/min for the default in the same session (20 min each, within the
-runs' spread), so the growth is in Rerun's Rust writer.
+(``send_columns`` calls, counted on the real stream) and the growth per chunk sent.
+
+The growth is the .rrd footer's chunk index, which the writer keeps until the file is closed
+(Rerun documents it at ``save(write_footer=...)``): ``--no-footer`` gives +0.000 MB/min against
++0.111 with it, 980 B per chunk, in the same session (18 Dec 2026, 20 min each). It is why the
+chunks are few (``SAVE_PERIOD``, ``SAVE_SERIES_PERIOD``, ``batch_rows``, traded against
+``rerun rrd verify`` time) and why loads_node writes no footer by default (``rerun_footer``).
+tracemalloc sees no Python object grow, and pyarrow's pool holds 0 MB between chunks.
 """
 from __future__ import annotations
 
@@ -56,6 +56,8 @@ def main() -> None:
     ap.add_argument("--env", action="append", default=[], metavar="NAME=VALUE", type=name_value,
                     help="run with this environment variable set as well (a variant to try, "
                          "e.g. ARROW_DEFAULT_MEMORY_POOL=system); repeatable")
+    ap.add_argument("--no-footer", action="store_true",
+                    help="save without the .rrd footer (RerunLog(footer=False))")
     args = ap.parse_args()
 
     from ullt_ros.formats import allocator
@@ -74,7 +76,7 @@ def main() -> None:
     run = 20                                        # messages per log_loads (20 ms at 1 kHz)
     with tempfile.TemporaryDirectory(prefix="bench_rerun_memory_") as tmp:
         path = Path(tmp) / "m.rrd"
-        log = RerunLog("save", path=str(path))
+        log = RerunLog("save", path=str(path), footer=not args.no_footer)
         assert log.rec is not None
         log.log_model(model_bytes(est.info, t0, "wing"))
         chunks = [0]

@@ -95,6 +95,8 @@ def test_readme_command_names_what_exists(cmd):
             assert importlib.util.find_spec(args[1]) is not None, args[1]
         else:
             assert (REPO / args[0]).is_file(), args[0]
+    elif head == ".venv/bin/rerun":     # Rerun's CLI (rerun-sdk): the subcommand a test runs
+        assert f'"{args[0]}", "{args[1]}"' in TESTS_TEXT, f"no test runs rerun {args[:2]}"
     elif head.startswith(".venv/bin/"):
         name = head.split("/")[-1]
         assert name in SCRIPTS, name

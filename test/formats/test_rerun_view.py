@@ -189,6 +189,35 @@ def test_loads_bytes_logged_as_columns(tmp_path, estimates):
     assert "LESP_crit" in verbose and "y/s = -1" in verbose
 
 
+def test_without_footer_the_rrd_is_complete_and_optimize_adds_the_footer(tmp_path, estimates):
+    """``footer=False`` (the live node's default: the footer's chunk index grows in memory
+    with the file): the same rows as with the footer; Rerun's full verify says the footer is
+    missing, its stream verify passes, and ``rerun rrd optimize`` writes a file with the
+    footer and the same rows."""
+    info = estimates[0].info
+    datas = [loads_bytes(e, "wing") for e in estimates]
+    paths = {}
+    for footer in (True, False):
+        paths[footer] = tmp_path / f"footer_{footer}.rrd"
+        rr = RerunLog("save", path=str(paths[footer]), batch_rows=256, footer=footer)
+        rr.log_model(model_bytes(info, T0, "wing"))
+        rr.log_loads(datas)
+        rr.close()
+    assert rerun_cli("rrd", "verify", paths[True]).returncode == 0
+    full = rerun_cli("rrd", "verify", paths[False])
+    assert full.returncode != 0 and "footer" in (full.stdout + full.stderr).lower()
+    assert rerun_cli("rrd", "verify", "--check-footers", "false", paths[False]).returncode == 0
+    indexed = tmp_path / "indexed.rrd"
+    assert rerun_cli("rrd", "optimize", paths[False], "-o", indexed).returncode == 0
+    assert rerun_cli("rrd", "verify", indexed).returncode == 0
+    for path in (paths[False], indexed):
+        out = _print(path)
+        for entity, column in (("lev/warning", "Scalars:scalars"),
+                               ("spanwise/cl", "LineStrips2D:strips")):
+            assert _rows(out, entity, column) == _rows(_print(paths[True]), entity, column)
+    assert _rows(_print(indexed), "lev/warning", "Scalars:scalars") == len(datas)
+
+
 def test_spanwise_snapshots_follow_the_wingbeat(tmp_path):
     """At least SNAPSHOTS_PER_CYCLE per cycle of f = k U / (pi cbar); every sample while the
     frequency is unknown."""

@@ -180,10 +180,19 @@ def test_sim_kinematics_are_in_bag(live):
 # ------------------------------------------------------------------------------------------
 # Rerun
 # ------------------------------------------------------------------------------------------
-def test_rerun_save_rrd_verifies_and_has_entities(live):
+def test_rerun_save_rrd_verifies_and_has_entities(live, tmp_path):
+    """The node's .rrd (rerun_footer false, the default): closed after SIGTERM, a complete
+    stream without the footer, which the README's ``rerun rrd optimize`` adds."""
     from ullt_ros.formats.rerun_view import ENTITIES
     assert live.rrd.is_file() and live.rrd.stat().st_size > 0
-    v = rerun_cli("rrd", "verify", live.rrd)
+    assert ".rrd closed: " in live.logs["loads_node"], live.logs["loads_node"][-3000:]
+    v = rerun_cli("rrd", "verify", "--check-footers", "false", live.rrd)
+    assert v.returncode == 0, v.stdout + v.stderr
+    assert rerun_cli("rrd", "verify", live.rrd).returncode != 0      # no footer written
+    indexed = tmp_path / "indexed.rrd"
+    o = rerun_cli("rrd", "optimize", live.rrd, "-o", indexed)
+    assert o.returncode == 0, o.stderr[-2000:]
+    v = rerun_cli("rrd", "verify", indexed)
     assert v.returncode == 0, v.stdout + v.stderr
     p = rerun_cli("rrd", "print", live.rrd)
     assert p.returncode == 0, p.stderr[-2000:]

@@ -12,12 +12,12 @@ still step the floor in the window. Then the resident memory of the node and of 
 process is sampled every ``SAMPLE_EVERY`` seconds, with a random jitter, and the slope of its
 floor (the least-squares line through the smallest sample of each 10 s: memory that is kept
 raises it, a buffer that comes and goes does not) must stay under ``SLOPE_LIMIT`` for the node
-(+0.01 to +0.04 MB/min measured). The leaks it guards against grew 4.5 MB/min (the first
-release) and 1.4-12 MB/min (the events executor's queue of a node behind its input, now bounded
-by load shedding). The output process must stay under ``OUTPUT_SLOPE_LIMIT``: its bag part is
-flat (+0.05 MB/min: glibc's heap tuned and trimmed, see ``ullt_ros.formats.allocator``), and
-Rerun's native .rrd writer grows while its file is open (+0.11 to +0.16 MB/min alone,
-``bench/bench_rerun_memory.py``; the process +0.2 MB/min at 1 kHz). The slope asserted is that
+(+0.01 to +0.04 MB/min measured) and for its output process (+0.09: the MCAP writer's chunk
+index, ``bench/bench_soak.py --outputs bag``). The leaks it guards against grew 4.5 MB/min (the
+first release), 1.4-12 MB/min (the events executor's queue of a node behind its input, now
+bounded by load shedding) and, in the output process, +0.21 to +0.23 MB/min, the .rrd footer's
+chunk index that Rerun's writer holds until the file closes (``rerun_footer``, false by
+default; ``bench/bench_rerun_memory.py``). The slope asserted is that
 of the resident anonymous + shared memory (RssAnon + RssShmem: heap, buffers, the ring), where
 a leak grows; file-backed resident pages (the shared libraries' code, ~80 MB with Rerun) come
 and go as the kernel reclaims and re-reads them and are reported, not asserted. The output
@@ -28,7 +28,7 @@ histories) but those of the samples the node reports it skipped (over capacity, 
 ``ullt_ros.estimation.shedding``) or rejected: no silent loss. Zero loss at 1 kHz is a speed
 figure, measured by ``bench/bench_soak.py`` and ``bench/bench_node.py``, not asserted here. The
 outputs may drop frames they cannot keep up with (counted; at most 1 % here), and after SIGTERM
-the bag and the .rrd must be finalized.
+the bag and the .rrd must be finalized (the .rrd a complete stream without the footer).
 """
 from __future__ import annotations
 
@@ -51,8 +51,7 @@ STALL_AT, STALL = 10.0, 2.0  # s into the warm-up, s stopped (the sim's 1000-dee
 #                              is delivered at once after it)
 MEASURE = float(os.environ.get("ULLT_SOAK_SECONDS", "120"))
 SAMPLE_EVERY = 0.25         # s between RSS samples (+- 40 % random jitter)
-OUTPUT_SLOPE_LIMIT = 1.0    # MB/min of the output process's floor (Rerun's .rrd index)
-SLOPE_LIMIT = 0.2           # MB/min of the node's floor
+SLOPE_LIMIT = 0.2           # MB/min of the node's floor and of its output process's
 
 
 @pytest.mark.timeout(int(WARM_UP + MEASURE + 150))
@@ -143,7 +142,7 @@ def test_soak_1khz_record_and_rerun(tmp_path):
         report += f"\n{name} anon+shmem [MB] at " + ", ".join(
             f"{t[i]:.0f} s {mem[i, 1]:.1f}" for i in idx)
     print(report)
-    assert rows[0][1] < SLOPE_LIMIT and rows[1][1] < OUTPUT_SLOPE_LIMIT, report
+    assert rows[0][1] < SLOPE_LIMIT and rows[1][1] < SLOPE_LIMIT, report
     # no silent loss: every answer of the window reached the probe (reliable QoS, deep
     # histories) but those of samples the node said it skipped (over capacity, counted in
     # /diagnostics) or rejected; zero loss itself is a speed figure (bench/bench_soak.py)
@@ -165,7 +164,8 @@ def test_soak_1khz_record_and_rerun(tmp_path):
     from mcap.reader import make_reader
     with open(next(bag.glob("*.mcap")), "rb") as f:
         assert make_reader(f).get_summary() is not None
-    v = rerun_cli("rrd", "verify", rrd, timeout=300)
+    assert ".rrd closed: " in log, log[-3000:]
+    v = rerun_cli("rrd", "verify", "--check-footers", "false", rrd, timeout=300)
     assert v.returncode == 0, v.stdout + v.stderr
     out = rerun_cli("rrd", "print", rrd, timeout=300).stdout
     rows = sum(int(n) for n in re.findall(

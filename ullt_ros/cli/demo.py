@@ -73,7 +73,8 @@ def run_live(out: Path, cycles: float, rate: float, mode: str) -> Path:
     node_cmd = [sys.executable, "-m", "ullt_ros.ros.loads_node", "--ros-args",
                 "--params-file", str(config_file()), "-p", f"estimator_mode:={mode}",
                 "-p", "record:=true", "-p", f"record_path:={bag}",
-                "-p", "rerun_mode:=save", "-p", f"rerun_path:={out / 'live.rrd'}"]
+                "-p", "rerun_mode:=save", "-p", f"rerun_path:={out / 'live.rrd'}",
+                "-p", "rerun_footer:=true"]                   # a short run: the footer too
     sim_cmd = [sys.executable, "-m", "ullt_ros.ros.kinematics_sim", "--ros-args",
                "-p", "motion:=heave", "-p", f"reduced_frequency:={K}",
                "-p", f"heave_amplitude:={H0_STAR * CHORD}", "-p", f"speed:={SPEED}",

@@ -64,6 +64,7 @@ class RerunConfig:
     address: str = ""
     rate: float = 10.0
     application_id: str = "ullt_ros"
+    footer: bool = True                  # save: the .rrd footer (RerunLog)
 
 
 @dataclass
@@ -306,7 +307,8 @@ class _Server:
                 from ullt_ros.formats.rerun_view import RerunLog
                 self.rerun = RerunLog(rc["mode"], path=rc["path"], address=rc["address"],
                                       rate=float(rc["rate"]),
-                                      application_id=rc["application_id"])
+                                      application_id=rc["application_id"],
+                                      footer=bool(rc.get("footer", True)))
             except Exception as exc:      # a viewer that cannot start must not stop the bag
                 self.rerun_error = f"{type(exc).__name__}: {exc}"
 

@@ -13,10 +13,14 @@ with ``send_columns``, one chunk per entity:
   (f = k U / (pi cbar), harmonic mode), at least ``SNAPSHOTS_PER_CYCLE`` per cycle;
 * sent every ``1/rate`` seconds of sample time (live modes, ``rate`` = rerun_rate) or, saving,
   every ``SAVE_PERIOD`` (spanwise, at most ``batch_rows`` rows) and ``SAVE_SERIES_PERIOD``
-  (time series) seconds: an .rrd writer keeps a few hundred bytes per chunk in memory
-  until it is closed (its footer index; ``bench/bench_rerun_memory.py``), so a long recording needs
-  few, large chunks (``rerun rrd verify`` time grows with the rows of a line-strip chunk,
-  hence the spanwise bound); saving, rows wait their full period of wall time too.
+  (time series) seconds: writing the .rrd footer (``footer=True``), Rerun's writer keeps
+  about 1 kB per chunk in memory until the file is closed (the footer's chunk index, for
+  random access: +0.11 MB/min at 1 kHz, none without the footer;
+  ``bench/bench_rerun_memory.py``), so chunks are few and large (``rerun rrd verify`` time
+  grows with the rows of a line-strip chunk, hence the spanwise bound); saving, rows wait
+  their full period of wall time too. Without the footer the file is a complete stream that
+  ``rerun rrd verify --check-footers false`` accepts; ``rerun rrd optimize IN -o OUT`` writes
+  it again with one.
 
 Spanwise plots are 2D views: x = y/s in [-1, 1], the value scaled to a "full scale" that is a
 round number (1, 2 or 5 x 10^k) above the largest magnitude seen so far; it only grows, and
@@ -274,16 +278,17 @@ class RerunLog:
 
     def __init__(self, mode: str = "off", *, path: str = "", address: str = "",
                  rate: float = 10.0, stations=None, lesp_critical: float = math.nan,
-                 application_id: str = "ullt_ros", batch_rows: int = 1024):
+                 application_id: str = "ullt_ros", batch_rows: int = 1024,
+                 footer: bool = True):
         if mode not in MODES:
             raise ValueError(f"rerun mode must be one of {', '.join(MODES)}")
         if mode == "save" and not path:
             raise ValueError("rerun mode 'save' needs a path")
         self.mode = mode
         period = 1.0 / rate if rate > 0 else math.inf
-        # saving: few, large chunks (an .rrd writer keeps an index entry per chunk until it
-        # is closed: module docstring); the time series are small rows, the spanwise lines
-        # large ones
+        # saving: few, large chunks (with the footer, the writer keeps an index entry per
+        # chunk until the file is closed: module docstring); the time series are small rows,
+        # the spanwise lines large ones
         self.period = max(period, SAVE_PERIOD) if mode == "save" else period
         self.series_period = max(period, SAVE_SERIES_PERIOD) if mode == "save" else period
         self.stations = None if stations is None else np.asarray(stations, dtype=float)
@@ -310,7 +315,7 @@ class RerunLog:
         self.rec = rr.RecordingStream(application_id, recording_id=uuid.uuid4())
         bp = blueprint()
         if mode == "save":
-            self.rec.save(path, default_blueprint=bp)
+            self.rec.save(path, default_blueprint=bp, write_footer=footer)
         elif mode == "spawn":
             self.rec.spawn(default_blueprint=bp)
         else:

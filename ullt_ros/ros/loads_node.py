@@ -163,7 +163,8 @@ class LoadsNode(Node):
             return
         try:
             out = Outputs(self._bag_path or None, RerunConfig(
-                v["rerun_mode"], v["rerun_path"], v["rerun_address"], v["rerun_rate"])
+                v["rerun_mode"], v["rerun_path"], v["rerun_address"], v["rerun_rate"],
+                footer=v["rerun_footer"])
                 if rerun else None)
         except Exception as exc:          # no outputs must not stop the node
             self._out_error = f"cannot start the output process: {type(exc).__name__}: {exc}"
@@ -327,6 +328,12 @@ class LoadsNode(Node):
             if self._bag_path and not st.bag_error and st.closed:
                 print(f"[loads_node] bag closed: {st.recorded} messages in {self._bag_path}",
                       file=sys.stderr, flush=True)
+            v = self._values
+            if v["rerun_mode"] == "save" and not st.rerun_error and st.closed:
+                tail = "" if v["rerun_footer"] else (
+                    " (no footer, rerun_footer false: 'rerun rrd optimize IN -o OUT' adds it)")
+                print(f"[loads_node] .rrd closed: {st.rerun_frames} samples in "
+                      f"{v['rerun_path']}{tail}", file=sys.stderr, flush=True)
             for problem in (st.bag_error, st.rerun_error, st.error):
                 if problem:
                     print(f"[loads_node] outputs: {problem}", file=sys.stderr, flush=True)
