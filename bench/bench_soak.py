@@ -1,6 +1,7 @@
 """Soak benchmark: loads_node with recording + Rerun save at a sustained rate, RSS slopes.
 
 Run: .venv/bin/python bench/bench_soak.py [--minutes 60] [--rate 1000] [--every 0.25]
+     [--outputs both|bag|rrd] [--rerun-footer]
 
 kinematics_sim -> loads_node (record:=true, rerun_mode:=save) -> probe (this process), reliable
 QoS (depth 1000) on the kinematics and loads links, random ROS_DOMAIN_ID; --stall seconds of
@@ -14,7 +15,8 @@ of the floor (``floor_slope_mb_per_min``: the smallest sample of each 10 s) of e
 and of its anonymous + shared resident memory (RssAnon + RssShmem: where a leak grows; file-
 backed pages of the libraries come and go with the kernel's reclaim), the loads lost at the
 probe (gaps in the stamps received), the node's recording_dropped and rerun_dropped_frames, and
-whether the bag and the .rrd finalize after SIGTERM (``rerun rrd verify``). CI variant:
+whether the bag and the .rrd finalize after SIGTERM (``rerun rrd verify``, its footer checked
+only with --rerun-footer, the node's rerun_footer; off by default, as the node's). CI variant:
 test/ros/test_soak.py.
 """
 from __future__ import annotations
@@ -40,6 +42,8 @@ def main() -> None:
     ap.add_argument("--keep", action="store_true", help="keep the bag and .rrd")
     ap.add_argument("--outputs", choices=("both", "bag", "rrd"), default="both",
                     help="which outputs the node runs (one alone: where memory grows)")
+    ap.add_argument("--rerun-footer", action="store_true",
+                    help="rerun_footer:=true (the footer's chunk index grows with the file)")
     ap.add_argument("--stall", type=float, default=2.0,
                     help="seconds the node is stopped (SIGSTOP) 10 s into the warm-up (at most "
                          "half of it): the sim's reliable history then arrives at once and "
@@ -90,7 +94,8 @@ def main() -> None:
         if args.outputs in ("both", "bag"):
             outs += ["-p", "record:=true", "-p", f"record_path:={bag}"]
         if args.outputs in ("both", "rrd"):
-            outs += ["-p", "rerun_mode:=save", "-p", f"rerun_path:={rrd}"]
+            outs += ["-p", "rerun_mode:=save", "-p", f"rerun_path:={rrd}",
+                     "-p", f"rerun_footer:={str(args.rerun_footer).lower()}"]
         node = T.Proc("loads_node", T.node_argv("loads_node", *outs), env, base)
         procs.append(node)
         if not node.wait_log("ready:", 60):
@@ -173,7 +178,8 @@ def main() -> None:
                      f"; {[ln for ln in log.splitlines() if 'bag closed' in ln][-1:]}, "
                      f"{sum(f.stat().st_size for f in bag.iterdir()) / 1e6:.0f} MB bag")
     if args.outputs in ("both", "rrd"):
-        v = T.rerun_cli("rrd", "verify", rrd, timeout=600)
+        v = T.rerun_cli("rrd", "verify", "--check-footers", str(args.rerun_footer).lower(),
+                        rrd, timeout=600)
         files.append(f"rrd verify {'ok' if v.returncode == 0 else 'FAILED: ' + v.stderr[-300:]}"
                      f" ({rrd.stat().st_size / 1e6:.0f} MB .rrd)")
     print(f"SIGTERM: exit {rc} after {close_s:.1f} s; " + "; ".join(files))

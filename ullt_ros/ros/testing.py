@@ -55,9 +55,12 @@ def slope_mb_per_min(t, mb) -> float:
 
 
 def floor_slope_mb_per_min(t, mb, block: float = FLOOR_BLOCK) -> float:
-    """Slope [MB/min] of the memory's floor: the least-squares line through the smallest
-    sample of each ``block`` seconds (at the block's middle). Memory that is kept raises the
-    floor; a buffer that comes and goes (a bag chunk, a Rerun batch) does not."""
+    """Slope [MB/min] of the memory's floor: the smallest sample of each ``block`` seconds
+    (at the block's middle), and the median of the slopes between every two blocks (Theil-Sen).
+    Memory that is kept raises every later floor; a buffer that comes and goes (a bag chunk,
+    a Rerun batch) does not, and a block whose floor one of them raised, or whose samples
+    missed a buffer's low point, moves the median little (a least-squares line through the
+    floors moved up to 0.2 MB/min in 2 minutes on such blocks)."""
     import numpy as np
     t, mb = np.asarray(t, float), np.asarray(mb, float)
     idx = np.floor((t - t[0]) / block).astype(int)
@@ -65,7 +68,9 @@ def floor_slope_mb_per_min(t, mb, block: float = FLOOR_BLOCK) -> float:
     if blocks.size < 2:
         raise ValueError(f"a floor slope needs samples over two blocks of {block:g} s at least")
     floor = np.array([mb[idx == b].min() for b in blocks])
-    return slope_mb_per_min(t[0] + (blocks + 0.5) * block, floor)
+    x = (blocks + 0.5) * block / 60.0
+    i, j = np.triu_indices(blocks.size, 1)
+    return float(np.median((floor[j] - floor[i]) / (x[j] - x[i])))
 
 
 def ros_env(domain: int) -> dict:
