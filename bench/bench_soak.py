@@ -10,8 +10,10 @@ arrives at once after it), as in the CI soak. After --warm-up seconds the reside
 the node and of its output process is sampled every --every seconds with a random jitter (out
 of step with the output process's periodic, bounded swings: the MCAP chunk buffer cut every
 second, Rerun's batches every few seconds, so that they are noise and not an aliased slow
-wave); printed: one line per minute, the least-squares slope over all samples [MB/min] and that
-of the floor (``floor_slope_mb_per_min``: the smallest sample of each 10 s) of each one's RSS
+wave; over an hour 0.25 s is fine, the CI soak's 150 s take 0.05 s); printed: one line per
+minute, the least-squares slope over all samples [MB/min] and the floor's
+(``floor_slope_mb_per_min``: the median slope between the smallest samples of every two 10 s
+blocks) of each one's RSS
 and of its anonymous + shared resident memory (RssAnon + RssShmem: where a leak grows; file-
 backed pages of the libraries come and go with the kernel's reclaim), the loads lost at the
 probe (gaps in the stamps received), the node's recording_dropped and rerun_dropped_frames, and

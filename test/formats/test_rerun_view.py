@@ -180,7 +180,7 @@ def test_loads_bytes_logged_as_columns(tmp_path, estimates):
     assert _rows(out, "spanwise/lesp/lev", "Points2D:positions") == lines
     valid_cl = [e for e in estimates if math.isfinite(e.CL)]
     assert _rows(out, "loads/CL", "Scalars:scalars") == len(valid_cl)
-    # one chunk per entity per batch (the .rrd writer keeps an index entry per chunk)
+    # one chunk per entity per batch (with the footer, the writer keeps an index entry per chunk)
     chunks = len(re.findall(r" - /loads/CM - data columns: \[Scalars:scalars\]", out))
     assert chunks <= math.ceil(len(datas) / 256) + 2
     verbose = _print(path, verbose=True)

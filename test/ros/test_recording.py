@@ -43,12 +43,9 @@ def _mcap(bag: Path) -> Path:
 # the SIGTERM-ed, recorded node
 # ------------------------------------------------------------------------------------------
 def test_sigterm_mid_run_exits_zero_and_closes_bag(live):
-    """SIGTERM while the sim still streams: exit 0, bag finalized.
-
-    BUG (intermittent, since the EventsExecutor main loop in ullt_ros/rosmain.py): a SIGTERM
-    that lands during a kinematics callback makes ``pub.publish`` raise RCLError
-    "publisher's context is invalid"; it escapes ``executor.spin_once`` and the node exits 1
-    with a traceback (the bag is still closed by destroy_node)."""
+    """SIGTERM while the sim still streams: exit 0, bag finalized. (A SIGTERM landing in a
+    kinematics callback makes ``publish`` raise "publisher's context is invalid"; the spin
+    loop, ``ros.spin.spin_node``, takes that as the shutdown, where it once exited 1.)"""
     assert live.sim_alive_at_sigterm, "the sim had stopped before the SIGTERM"
     assert live.rc["node"] == 0, live.logs["loads_node"][-3000:]
     assert "bag closed" in live.logs["loads_node"]

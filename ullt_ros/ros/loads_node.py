@@ -9,7 +9,8 @@ on change) and ``/diagnostics``. All timing comes from message stamps. With ``re
 writes a rosbag2 MCAP bag of the kinematics received and everything it publishes; with
 ``rerun_mode`` it streams spanwise plots and full-rate time series to Rerun. Both are written
 by an output process (``formats.outputs``) fed through shared memory: the callback only copies
-bytes, and drops (and counts) them rather than wait. Files are finalized on Ctrl-C / SIGTERM.
+bytes, and drops (and counts) them rather than wait. Files are finalized on Ctrl-C / SIGTERM
+(the .rrd without Rerun's footer unless ``rerun_footer``: its index would grow in memory).
 
 A thin adapter: parameters are ``ros.params.PARAMS``, the estimator lives in a
 ``ros.model.ModelHolder``, each sample goes through ``pipeline.LoadsPipeline`` and

@@ -128,7 +128,7 @@ PARAMS = (
           read_only=True),
     Param("rerun_footer", False, "rerun_mode save: end the .rrd with Rerun's footer (its chunk "
           "index, for random access): kept in memory until the file closes, about 1 kB per "
-          "chunk, 0.1 MB/min at 1 kHz; off, memory stays flat for any run length and "
+          "chunk, 0.11 MB/min at 1 kHz; off, memory stays flat for any run length and "
           "'rerun rrd optimize' adds the footer afterwards", read_only=True),
     Param("profile", False, "per-stage timings of the sample callback in /diagnostics "
           "(profile_<stage>_us, mean per sample over the window)", read_only=True),
