@@ -1033,11 +1033,20 @@ def test_state_space_given_rates_check_keeps_kinks_and_noise(spc, give):
         assert [e.valid for e in out] == [e.valid for e in ref], kw
 
 
+#: systematically wrong given rates: given_rates_run keywords (the backward difference of the
+#: positions is built per run)
+WRONG_RATES = {"sign": dict(scale=(-1.0, -1.0)),
+               "pitch_deg_per_s": dict(scale=(1.0, 180 / math.pi)),
+               "heave_x1.5": dict(scale=(1.5, 1.0)), "heave_x0.5": dict(scale=(0.5, 1.0)),
+               "heave_x0.9": dict(scale=(0.9, 1.0)), "heave_x1.1": dict(scale=(1.1, 1.0)),
+               "bias_10pct": dict(bias=0.1), "bias_5pct": dict(bias=0.05),
+               "half_step_early": dict(shift=0.5), "one_step_late": dict(shift=-1.0),
+               "backward_difference": {}}
+
+
 @pytest.mark.parametrize("spc", [20, 33, 1000])
 @pytest.mark.parametrize("give", ["vel", "both"])
-@pytest.mark.parametrize("case", ["sign", "pitch_deg_per_s", "heave_x1.5", "heave_x0.5",
-                                  "heave_x0.9", "heave_x1.1", "bias_10pct", "bias_5pct",
-                                  "half_step_early", "one_step_late", "backward_difference"])
+@pytest.mark.parametrize("case", list(WRONG_RATES))
 def test_state_space_systematically_wrong_given_rates_are_implausible(spc, give, case):
     """Given rates in other units, of the wrong sign or scale, with a bias or shifted in time
     (a simulator's velocities half a step early, a filter's one step late; the backward
@@ -1048,12 +1057,7 @@ def test_state_space_systematically_wrong_given_rates_are_implausible(spc, give,
     (pitch rates in deg/s), 1.7x (wrong sign), 1x (heave rate x2); with the drift tolerance
     of 0.1 of the range, heave rates x0.9 or x1.1 13 %, half a step early 12 % (33 a cycle),
     one step late 15-24 % (20 to 50 a cycle)."""
-    kw = {"sign": dict(scale=(-1.0, -1.0)), "pitch_deg_per_s": dict(scale=(1.0, 180 / math.pi)),
-          "heave_x1.5": dict(scale=(1.5, 1.0)), "heave_x0.5": dict(scale=(0.5, 1.0)),
-          "heave_x0.9": dict(scale=(0.9, 1.0)), "heave_x1.1": dict(scale=(1.1, 1.0)),
-          "bias_10pct": dict(bias=0.1), "bias_5pct": dict(bias=0.05),
-          "half_step_early": dict(shift=0.5), "one_step_late": dict(shift=-1.0),
-          "backward_difference": {}}[case]
+    kw = dict(WRONG_RATES[case])
     n_cycles = 3 if spc == 1000 else 10
     if case == "backward_difference":
         dt = PERIOD / spc
@@ -1089,9 +1093,7 @@ def test_state_space_wrong_given_rates_are_implausible_at_every_frequency(k, cas
     omega = 2 * U * k / CHORD
     monkeypatch.setattr(sys.modules[__name__], "OMEGA", omega)
     monkeypatch.setattr(sys.modules[__name__], "PERIOD", 2 * math.pi / omega)
-    kw = {"sign": dict(scale=(-1.0, -1.0)), "heave_x0.9": dict(scale=(0.9, 1.0)),
-          "one_step_late": dict(shift=-1.0),
-          "pitch_deg_per_s": dict(scale=(1.0, 180 / math.pi))}[case]
+    kw = WRONG_RATES[case]
     clean = given_rates_run(spc, "vel", 6)
     peak = max(abs(e.CL) for e in clean[-spc:])
     out = given_rates_run(spc, "vel", 6, **kw)

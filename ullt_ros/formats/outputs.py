@@ -308,7 +308,7 @@ class _Server:
                 self.rerun = RerunLog(rc["mode"], path=rc["path"], address=rc["address"],
                                       rate=float(rc["rate"]),
                                       application_id=rc["application_id"],
-                                      footer=bool(rc.get("footer", True)))
+                                      footer=rc["footer"])
             except Exception as exc:      # a viewer that cannot start must not stop the bag
                 self.rerun_error = f"{type(exc).__name__}: {exc}"
 
