@@ -4,7 +4,6 @@ The live run is ``support.live_recording.live_run`` (shared with the replay test
 """
 from __future__ import annotations
 
-import contextlib
 import math
 import os
 import re
@@ -18,7 +17,8 @@ import yaml
 from ullt_ros.formats.cdr import decode_kinematics
 from support.live_recording import DATA_SECONDS, KILL_AFTER, live_run
 from ullt_ros.ros.testing import (CHORD, DEPTH, FREQ, H0, K, KIN_FIELDS, LOADS_FIELDS, PAPER, RATE,  # noqa: F401
-                                  REPO, RERUN, U, Proc, fields_equal, node_argv, rerun_cli,
+                                  REPO, RERUN, U, Proc, fields_equal, node_argv,
+                                  node_in_this_process, rerun_cli,
                                   ros_env, sim_argv, stamp_ns)
 
 
@@ -443,22 +443,6 @@ def test_rerunlog_off_and_bad_mode():
         RerunLog("save", path="")
 
 
-@contextlib.contextmanager
-def _node_in_this_process(*ros_args):
-    """A LoadsNode in this process, in its own rclpy context with ``ros_args``; destroyed (its
-    files finalized) and the context shut down on exit."""
-    import rclpy
-    from ullt_ros.ros.loads_node import LoadsNode
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, args=["--ros-args", *ros_args])
-    node = LoadsNode(context=ctx)
-    try:
-        yield node
-    finally:
-        node.destroy_node()
-        rclpy.shutdown(context=ctx)
-
-
 @pytest.mark.timeout(120)
 def test_sim_time_without_clock_records_one_clock(tmp_path):
     """use_sim_time with no /clock: the samples' stamps are the log times, and so are the
@@ -469,7 +453,7 @@ def test_sim_time_without_clock_records_one_clock(tmp_path):
     from ullt_ros.formats.bag_reader import read_bag
     from ullt_ros.ros.kinematics_sim import kinematics_msg
 
-    with _node_in_this_process("-p", "use_sim_time:=true", "-p", "record:=true",
+    with node_in_this_process("-p", "use_sim_time:=true", "-p", "record:=true",
                                "-p", f"record_path:={tmp_path / 'b'}") as node:
         for i in range(200):                     # sim stamps from 1 s, 1 kHz
             t = 1_000_000_000 + i * 1_000_000
@@ -493,7 +477,7 @@ def test_sim_time_without_clock_records_one_clock(tmp_path):
 def test_input_qos_unknown_at_start_is_recorded_as_none(tmp_path):
     """No publisher of the kinematics is known when the recording starts: the bag says so
     (no offered QoS profile), where it used to record a made-up reliable depth-10 one."""
-    with _node_in_this_process("-p", "record:=true", "-p", f"record_path:={tmp_path / 'b'}",
+    with node_in_this_process("-p", "record:=true", "-p", f"record_path:={tmp_path / 'b'}",
                                "-r", "__ns:=/qos_unknown") as node:
         assert node.count_publishers(node.topics["kinematics"]) == 0
     info = yaml.safe_load((tmp_path / "b" / "metadata.yaml").read_text())

@@ -435,6 +435,12 @@ class LoadsNode(Node):
             return
         except Exception as exc:                   # garbage bytes: count, never die
             self._record(key, data)
+            if _interrupted(exc):
+                # Ctrl-C inside rclpy's C++ deserializer comes out as a TypeError whose
+                # cause is the KeyboardInterrupt: the bytes were good, the process is
+                # stopping. Recorded, not answered, not a rejection; stop as Ctrl-C does.
+                self.counts["unanswered_shutdown"] += 1
+                raise KeyboardInterrupt from exc
             self._reject("undecodable", f"{key} message: {type(exc).__name__}: {exc}")
             return
         self._record(key, data, sample.stamp_ns)
@@ -531,6 +537,18 @@ class LoadsNode(Node):
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = self.get_clock().now().to_msg()
         self._publish(self.diag_pub, "diagnostics", serialize_message(arr))
+
+
+def _interrupted(exc: BaseException) -> bool:
+    """True when ``exc`` wraps a KeyboardInterrupt (its ``__cause__``/``__context__`` chain)."""
+    seen: set[int] = set()
+    e: BaseException | None = exc
+    while e is not None and id(e) not in seen:
+        if isinstance(e, KeyboardInterrupt):
+            return True
+        seen.add(id(e))
+        e = e.__cause__ or e.__context__
+    return False
 
 
 def main(args=None) -> None:

@@ -383,6 +383,23 @@ KIN_FIELDS = ("freestream_speed", "heave", "pitch", "flap", "heave_rate", "pitch
 
 
 @contextlib.contextmanager
+def node_in_this_process(*ros_args):
+    """A LoadsNode in this process, in its own rclpy context with ``ros_args``; destroyed (its
+    files finalized) and the context shut down on exit."""
+    import rclpy
+
+    from ullt_ros.ros.loads_node import LoadsNode
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, args=["--ros-args", *ros_args])
+    node = LoadsNode(context=ctx)
+    try:
+        yield node
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+
+
+@contextlib.contextmanager
 def probe_node(name: str):
     """A probe node in its own context on a random ROS_DOMAIN_ID, spun by a
     SingleThreadedExecutor; ``node.until(pred, timeout)`` spins until ``pred()``. Yields

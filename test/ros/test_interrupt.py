@@ -1,0 +1,104 @@
+"""Ctrl-C while a sample is being decoded: the node stops, and counts no rejection.
+
+rclpy's deserializer builds the Python message in C++; a KeyboardInterrupt raised in the
+middle of that comes out as a TypeError ("Unable to convert function return value") whose
+cause is the KeyboardInterrupt. The node used to count such a sample as undecodable and warn
+about it on the way down (a CI run of test_examples met it). The first test shows the shape
+with real rclpy and a real SIGINT, the second what the node does with it.
+"""
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import textwrap
+import time
+
+import pytest
+
+from ullt_ros.ros.testing import BIN, node_in_this_process
+
+PROBE = textwrap.dedent("""
+    import json, os, signal, threading, time
+    import rclpy
+    from rclpy.serialization import deserialize_message, serialize_message
+    from sensor_msgs.msg import JointState
+    from ullt_ros.ros.loads_node import _interrupted
+
+    rclpy.init()                    # rclpy's signal handlers, as the node's main() installs
+    data = serialize_message(JointState(name=["flap", "pitch"], position=[0.1, 0.2]))
+    out = {"wrapped": [], "bare": 0}
+    for attempt in range(30):       # until a SIGINT lands inside the deserializer
+        threading.Timer(0.02, os.kill, (os.getpid(), signal.SIGINT)).start()
+        deadline = time.monotonic() + 5.0
+        try:
+            while time.monotonic() < deadline:
+                try:
+                    deserialize_message(data, JointState)
+                except Exception as exc:
+                    out["wrapped"].append([type(exc).__name__, _interrupted(exc)])
+                    break
+            else:
+                out["no_signal"] = True
+        except KeyboardInterrupt:   # landed in this loop's own bytecode instead
+            out["bare"] += 1
+        if out["wrapped"]:
+            break
+    try:
+        deserialize_message(b"\\x00\\x01\\x00\\x00garbage", JointState)
+    except Exception as exc:
+        out["garbage"] = [type(exc).__name__, _interrupted(exc)]
+    print(json.dumps(out))
+""")
+
+
+@pytest.mark.timeout(120)
+def test_rclpy_deserializer_wraps_a_ctrl_c():
+    """Real rclpy, real SIGINT: the interrupted decode raises an Exception (not the
+    KeyboardInterrupt itself) and ``_interrupted`` tells it from garbage bytes."""
+    r = subprocess.run([str(BIN / "python"), "-c", PROBE], capture_output=True, text=True,
+                       timeout=100)
+    assert r.returncode == 0, r.stderr[-3000:]
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert "no_signal" not in out, out
+    assert out["wrapped"], out                   # a SIGINT met the deserializer
+    name, interrupted = out["wrapped"][0]
+    assert name == "TypeError" and interrupted is True, out
+    assert out["garbage"][1] is False, out       # garbage is not an interrupt
+
+
+@pytest.mark.timeout(120)
+def test_interrupted_decode_stops_the_node_and_rejects_nothing(tmp_path):
+    """A decode that fails because of Ctrl-C: KeyboardInterrupt out of the callback (the spin
+    loop's clean shutdown), the sample recorded, not rejected and not warned about. Garbage
+    bytes beside it are still rejected as undecodable and recorded too."""
+    from rclpy.serialization import serialize_message
+
+    from ullt_ros.formats.bag_reader import read_bag
+    from ullt_ros.ros.kinematics_sim import kinematics_msg
+
+    def interrupted(_data: bytes):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as ki:
+            raise TypeError("Unable to convert function return value to a Python type!") \
+                from ki
+
+    def garbage(_data: bytes):
+        raise RuntimeError("Failed to deserialize ROS message")
+
+    bag = tmp_path / "b"
+    good = serialize_message(kinematics_msg(1_000_000_000, (0.005, 0.0, 0.0), speed=0.1))
+    with node_in_this_process("-p", "record:=true", "-p", f"record_path:={bag}",
+                              "-r", "__ns:=/interrupt") as node:
+        with pytest.raises(KeyboardInterrupt):
+            node._on_bytes(good, "kinematics", interrupted, time.perf_counter())
+        assert node.counts["rejected"] == 0
+        assert node.counts["unanswered_shutdown"] == 1
+        node._on_bytes(b"\x00\x01\x00\x00garbage", "kinematics", garbage, time.perf_counter())
+        assert node.counts["rejected"] == node.counts["rejected_undecodable"] == 1
+        assert node.counts["received"] == 2 and node.counts["published"] == 0
+    topic = "/interrupt/loads_node/kinematics"
+    recs = [r for r in read_bag(bag).records if r.topic == topic]
+    assert [bytes(r.data) for r in recs] == [good, b"\x00\x01\x00\x00garbage"]
+    assert all(math.isfinite(r.log_time_ns) for r in recs)
