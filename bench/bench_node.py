@@ -1,7 +1,8 @@
 """End-to-end benchmark of loads_node against a trivial rclpy relay, in ONE run on this machine
 (prints figures, asserts nothing).
 
-Run: .venv/bin/python bench/bench_node.py [--seconds 4] [--no-hog] [--rows 1000:on,2000:on,5000:off]
+Run: .venv/bin/python bench/bench_node.py [--seconds 4] [--repeat 3] [--no-hog]
+     [--observe-input] [--rows 1000:on,2000:on,5000:off]
 
 Paths, each fed by its own fresh kinematics_sim (reliable QoS, history depth --depth on both
 sides of the kinematics link, sim burst_period 2 ms) and received by one probe in this
@@ -12,14 +13,19 @@ process (rclpy EventsExecutor, raw CDR, only the header stamp read, reliable dep
               node's QoS (subscription reliable depth --depth, publisher reliable depth 10);
 * loads_node: outputs on (record:=true, rerun_mode:=save) or off, profile:=true.
 
-A row is one rate and output setting; the relay and the node run it one after the other.
-Figures per path: probe loss (stamps missing in the window), node rx / sent (its
-/diagnostics), latency stamp -> probe receipt p50 / p99 [ms] (the sim clock is the system
-time), CPU of the node and of its output process; then the node / relay p99 ratio (targets:
-zero loss, <= 1.5x). All rows run twice: machine as found ("idle"), and with a busy-loop
-process pinned to one core (``taskset -c 1``; "hog"). Last, the node's per-stage profile of
-the sample callback (profile_*_us from /diagnostics, mean per sample) and an in-process split
-of decode / estimate / encode on the same kind of sample.
+A row is one rate and output setting; the relay and the node run it one after the other,
+--repeat times, alternately. Figures per run and path: probe loss (stamps missing in the
+window), node rx / sent (its /diagnostics), latency stamp -> probe receipt p50 / p99 [ms]
+(the sim clock is the system time), CPU of the node and of its output process; then the
+node / relay p99 ratio (targets: zero loss, <= 1.5x), per run and as the median of the row's
+runs (a stall of a few hundred ms, met now and then by either path, decides the p99 of the
+run it falls in, not the verdict). With --observe-input the probe also reads each path's
+kinematics and prints what the path itself adds (its output's receipt minus its input's,
+per stamp): a stall of the sim or of the probe cancels there. All rows run twice: machine
+as found ("idle"), and with a busy-loop process pinned to one core (``taskset -c 1``;
+"hog"). Last, the node's per-stage profile of the sample callback (profile_*_us from
+/diagnostics, mean per sample) and an in-process split of decode / estimate / encode on the
+same kind of sample.
 """
 from __future__ import annotations
 
@@ -43,7 +49,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from std_msgs.msg import Header  # noqa: E402
-from ullt_msgs.msg import WingLoads  # noqa: E402
+from ullt_msgs.msg import WingKinematics, WingLoads  # noqa: E402
 
 import ullt_ros.ros.testing as H  # noqa: E402
 
@@ -88,9 +94,10 @@ finally:
 class Stamps:
     """Raw subscription keeping (header stamp ns, receipt time ns) per message."""
 
-    def __init__(self, node, msg_type, topic):
+    def __init__(self, node, msg_type, topic, reliable: bool = True):
         self.rows = []
-        qos = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
+        qos = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE if reliable
+                         else ReliabilityPolicy.BEST_EFFORT)
         self.sub = node.create_subscription(msg_type, topic, self._cb, qos, raw=True)
 
     def _cb(self, data: bytes):
@@ -116,6 +123,22 @@ def window(rows, rate, skip_s=0.5):
     return s.size, sent, float(np.percentile(lat, 50)), float(np.percentile(lat, 99))
 
 
+def added(rows, kin, skip_s=0.5):
+    """(p50, p99 [ms]) of what a path adds: its output's receipt minus the receipt of the same
+    stamp's kinematics, both at the probe (stamps in both, after the first ``skip_s``). A stall
+    before the path (the sim, the probe) is in both receipts and cancels."""
+    if rows.size == 0 or kin.size == 0:
+        return math.nan, math.nan
+    rows = rows[rows[:, 0] >= rows[:, 0].min() + int(skip_s * 1e9)]
+    ks, first = np.unique(kin[:, 0], return_index=True)
+    i = np.searchsorted(ks, rows[:, 0])
+    hit = (i < ks.size) & (ks[np.minimum(i, ks.size - 1)] == rows[:, 0])
+    if not hit.any():
+        return math.nan, math.nan
+    d = (rows[hit, 1] - kin[first[i[hit]], 1]) * 1e-6
+    return float(np.percentile(d, 50)), float(np.percentile(d, 99))
+
+
 class Bench:
     def __init__(self, args):
         self.args = args
@@ -128,6 +151,7 @@ class Bench:
         self.ex = EventsExecutor()
         self.ex.add_node(self.probe)
         self.rec = {}
+        self.kin = {}                # the kinematics each path is fed, seen by the probe
         self.diag: dict = {}
         self.busy: dict = {}
         self.probe.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag,
@@ -141,6 +165,12 @@ class Bench:
             self.diag[name] = (time.monotonic(), d)
             if "profile_latency_us" in d and float(d.get("input_rate_hz", 0)) > 0:
                 self.busy[name] = d                  # the last window with input
+
+    def take_kin(self, name):
+        """The kinematics stamps the probe saw on ``name``'s input (none without
+        --observe-input)."""
+        obs = self.kin.get(name)
+        return obs.take() if obs is not None else np.zeros((0, 2), np.int64)
 
     def spin_until(self, pred, timeout):
         return H.spin_until(self.probe, pred, timeout, executor=self.ex)
@@ -252,6 +282,13 @@ def main():
     ap.add_argument("--mode", default="harmonic", choices=("harmonic", "state_space"))
     ap.add_argument("--depth", type=int, default=1000, help="kinematics QoS history depth")
     ap.add_argument("--no-hog", action="store_true", help="skip the runs with a CPU hog")
+    ap.add_argument("--observe-input", action="store_true",
+                    help="the probe also reads each path's kinematics (best effort), for the "
+                         "'adds' columns: what the path itself adds to the latency. It loads "
+                         "the probe and the sim, and so shifts the ratios")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="runs of every row (relay and node alternately); the verdict is "
+                         "on their median")
     args = ap.parse_args()
     rows = [(float(r.split(":")[0]), r.split(":")[1] == "on") for r in args.rows.split(",")]
     import psutil
@@ -266,6 +303,9 @@ def main():
     try:
         relay = b.start("relay", [sys.executable, "-c", RELAY, "relay", str(args.depth)])
         b.rec["relay"] = Stamps(b.probe, Header, "/relay/header")
+        if args.observe_input:
+            b.kin["relay"] = Stamps(b.probe, WingKinematics, "/relay/kinematics",
+                                    reliable=False)
         nodes = {}
         for outputs in sorted({o for _, o in rows}):
             name = "node_out" if outputs else "node_plain"
@@ -279,6 +319,9 @@ def main():
                                                 depth=args.depth)
             b.procs.append(nodes[outputs])
             b.rec[name] = Stamps(b.probe, WingLoads, f"/{name}/loads")
+            if args.observe_input:
+                b.kin[name] = Stamps(b.probe, WingKinematics, f"/{name}/kinematics",
+                                     reliable=False)
         for p in nodes.values():
             if not p.wait_log("ready:", 60):
                 raise SystemExit(f"{p.name} did not start:\n{p.log()[-2000:]}")
@@ -300,20 +343,24 @@ def main():
                 state = "hog (busy loop " + ("pinned to core 1)" if pinned else "unpinned)")
                 time.sleep(0.5)
             try:
-                for rate, outputs in rows:
-                    tag = f"{int(rate)}_{'on' if outputs else 'off'}_{'h' if hog else 'i'}"
+                for rep, (rate, outputs) in ((r, x) for r in range(args.repeat) for x in rows):
+                    tag = f"{int(rate)}_{'on' if outputs else 'off'}_{'h' if hog else 'i'}{rep}"
                     b.rec["relay"].take()
+                    b.take_kin("relay")
                     b.run_sim(f"relay_{tag}", rate, "/relay/kinematics", (relay.pid,))
-                    relay_fig = window(b.rec["relay"].take(), rate)
+                    rows_r, kin_r = b.rec["relay"].take(), b.take_kin("relay")
+                    relay_fig = window(rows_r, rate) + added(rows_r, kin_r)
                     p = nodes[outputs]
                     d0 = node_counts(b.fresh_diag(p.name))
                     b.rec[p.name].take()
+                    b.take_kin(p.name)
                     cpu = b.run_sim(f"node_{tag}", rate, f"/{p.name}/kinematics",
                                     (p.pid, *out_pid[outputs]))
-                    node_fig = window(b.rec[p.name].take(), rate)
+                    rows_n, kin_n = b.rec[p.name].take(), b.take_kin(p.name)
+                    node_fig = window(rows_n, rate) + added(rows_n, kin_n)
                     d = b.fresh_diag(p.name)
                     d1 = node_counts(d)
-                    results.append(dict(state=state, rate=rate, outputs=outputs,
+                    results.append(dict(state=state, rate=rate, outputs=outputs, rep=rep,
                                         relay=relay_fig, node=node_fig, cpu=cpu,
                                         rx=d1[0] - d0[0], rec_drop=d1[1] - d0[1],
                                         rr_drop=d1[2] - d0[2], skipped=d1[3] - d0[3],
@@ -321,9 +368,10 @@ def main():
                                             f"profile_{s}_us", "nan")
                                             for s in STAGES + ("latency",)},
                                         queue_kb=d.get("output_queue_kb", "-")))
-                    print(f"  {state[:4]} {rate:5.0f}/s outputs {'on ' if outputs else 'off'}: "
-                          f"relay p99 {relay_fig[3]:.3f} ms, node p99 {node_fig[3]:.3f} ms, "
-                          f"lost {node_fig[1] - node_fig[0]}", flush=True)
+                    print(f"  {state[:4]} {rate:5.0f}/s outputs {'on ' if outputs else 'off'} "
+                          f"run {rep + 1}: relay p99 {relay_fig[3]:.3f} ms (adds "
+                          f"{relay_fig[5]:.3f}), node p99 {node_fig[3]:.3f} ms (adds "
+                          f"{node_fig[5]:.3f}), lost {node_fig[1] - node_fig[0]}", flush=True)
             finally:
                 if hog_proc is not None:
                     hog_proc.kill()
@@ -333,37 +381,68 @@ def main():
     print_tables(results, args)
 
 
+def _ratio(node: float, relay: float) -> float:
+    return node / relay if relay > 0 else math.nan
+
+
+def _f(x: float, width: int, digits: int = 3, unit: str = "") -> str:
+    """``x`` right-aligned in ``width``, or "-" when it was not measured (nan)."""
+    return f"{x:{width}.{digits}f}{unit}" if math.isfinite(x) else f"{'-':>{width}s}" + \
+        " " * len(unit)
+
+
 def print_tables(results, args):
-    print(f"\nratio table (probe loss = stamps missing in the window; sent = window x rate; "
-          f"targets: zero loss, node/relay p99 <= {TARGET_RATIO:g}x)")
-    print(f"{'machine':10s} {'rate/s':>6s} {'outputs':>7s} | {'relay lost/sent':>15s} "
-          f"{'p50':>6s} {'p99':>6s} | {'node lost/sent':>14s} {'node rx':>7s} {'p50':>6s} "
-          f"{'p99':>6s} {'skipped':>7s} | {'p99 ratio':>9s} {'rec/rr dropped':>14s} "
+    print(f"\nratio table, one line per run (probe loss = stamps missing in the window; sent = "
+          f"window x rate; targets: zero loss, node/relay p99 <= {TARGET_RATIO:g}x)")
+    print(f"{'machine':10s} {'rate/s':>6s} {'outputs':>7s} {'run':>3s} | "
+          f"{'relay lost/sent':>15s} {'p50':>6s} {'p99':>6s} {'adds':>6s} | "
+          f"{'node lost/sent':>14s} {'node rx':>7s} {'p50':>6s} {'p99':>6s} {'adds':>6s} "
+          f"{'skipped':>7s} | {'p99 ratio':>9s} {'adds ratio':>10s} {'rec/rr dropped':>14s} "
           f"{'CPU node/out %':>14s}")
     for r in results:
         rl, nd = r["relay"], r["node"]
         cpu = "/".join(f"{c:.0f}" for c in r["cpu"])
-        ratio = nd[3] / rl[3] if rl[3] > 0 else math.nan
+        ratio, aratio = _ratio(nd[3], rl[3]), _ratio(nd[5], rl[5])
         ok = "ok" if (nd[1] - nd[0] == 0 and ratio <= TARGET_RATIO) else "MISS"
-        print(f"{r['state'][:10]:10s} {r['rate']:6.0f} {'on' if r['outputs'] else 'off':>7s} | "
-              f"{rl[1] - rl[0]:>6d}/{rl[1]:<8d} {rl[2]:6.3f} {rl[3]:6.3f} | "
+        print(f"{r['state'][:10]:10s} {r['rate']:6.0f} {'on' if r['outputs'] else 'off':>7s} "
+              f"{r['rep'] + 1:3d} | "
+              f"{rl[1] - rl[0]:>6d}/{rl[1]:<8d} {rl[2]:6.3f} {rl[3]:6.3f} {_f(rl[5], 6)} | "
               f"{nd[1] - nd[0]:>5d}/{nd[1]:<8d} {r['rx']:7d} {nd[2]:6.3f} {nd[3]:6.3f} "
-              f"{r['skipped']:7d} | "
-              f"{ratio:8.2f}x {r['rec_drop']:>6d}/{r['rr_drop']:<7d} {cpu:>14s}  {ok}")
+              f"{_f(nd[5], 6)} {r['skipped']:7d} | "
+              f"{ratio:8.2f}x {_f(aratio, 9, 2, 'x')} {r['rec_drop']:>6d}/{r['rr_drop']:<7d} "
+              f"{cpu:>14s}  {ok}")
     print("  (latency: kinematics header stamp -> probe receipt, ms; it includes the sim's "
-          "2 ms burst period for both paths; skipped: samples the node itself skipped over "
-          "capacity, recorded and not answered, part of its loss)")
+          "2 ms burst period for both paths; adds: the path's own share, its output's receipt "
+          "minus the receipt of the same stamp's kinematics at the probe (a stall of the sim "
+          "or of the probe cancels); skipped: samples the node itself skipped over capacity, "
+          "recorded and not answered, part of its loss)")
+    groups: dict = {}
+    for r in results:
+        groups.setdefault((r["state"], r["rate"], r["outputs"]), []).append(r)
+    print(f"\nverdict per row, on the median of its {args.repeat} run(s) "
+          f"(a stall of one run does not decide it; every run is in the table above)")
+    print(f"{'machine':10s} {'rate/s':>6s} {'outputs':>7s} | {'lost (all runs)':>15s} "
+          f"{'p99 ratio median':>16s} {'min..max':>14s} {'adds ratio median':>17s} | target")
+    for (state, rate, outputs), rs in groups.items():
+        lost = sum(r["node"][1] - r["node"][0] for r in rs)
+        ratios = [_ratio(r["node"][3], r["relay"][3]) for r in rs]
+        aratios = [_ratio(r["node"][5], r["relay"][5]) for r in rs]
+        med = float(np.median(ratios))
+        ok = "ok" if lost == 0 and med <= TARGET_RATIO else "MISS"
+        print(f"{state[:10]:10s} {rate:6.0f} {'on' if outputs else 'off':>7s} | {lost:15d} "
+              f"{med:15.2f}x {min(ratios):6.2f}..{max(ratios):<6.2f} "
+              f"{_f(float(np.median(aratios)), 16, 2, 'x')} | {ok}")
     print("\ncallback profile of loads_node (profile:=true; mean us per sample over the "
           "last diagnostics window of the row)")
-    print(f"{'machine':10s} {'rate/s':>6s} {'outputs':>7s} | " + " ".join(
+    print(f"{'machine':10s} {'rate/s':>6s} {'outputs':>7s} {'run':>3s} | " + " ".join(
         f"{s:>15s}" for s in STAGES) + f" {'callback total':>15s} {'core share':>10s} "
         f"{'budget us':>9s}")
     for r in results:
         pr = r["profile"]
         total = float(pr["latency"])
         share, budget = core_budget(total, r["rate"])
-        print(f"{r['state'][:10]:10s} {r['rate']:6.0f} {'on' if r['outputs'] else 'off':>7s} | "
-              + " ".join(f"{float(pr[s]):15.1f}" for s in STAGES)
+        print(f"{r['state'][:10]:10s} {r['rate']:6.0f} {'on' if r['outputs'] else 'off':>7s} "
+              f"{r['rep'] + 1:3d} | " + " ".join(f"{float(pr[s]):15.1f}" for s in STAGES)
               + f" {total:15.1f} {share:9.0%} {budget:9.0f}"
               + ("" if share <= BUSY_SHARE else "  over budget"))
     print("  decode_other = callback total - the stages measured (decode, counters, bookkeeping)")
