@@ -22,7 +22,7 @@ node / relay p99 ratio (targets: zero loss, <= 1.5x), per run and for the row: t
 path, the relay too, decides the p99 of the run it falls in, not the verdict). With
 --observe-input the probe also reads each path's kinematics and prints what the path itself
 adds (its output's receipt minus its input's, per stamp): a stall of the sim or of the probe
-cancels there. All rows run twice: machine as found ("idle"), and with a busy-loop process
+cancels there. All rows run in two machine states: as found ("idle"), and with a busy-loop process
 pinned to one core (``taskset -c 1``; "hog"). Last, the node's per-stage profile of the
 sample callback (profile_*_us from /diagnostics, mean per sample) and an in-process split of
 decode / estimate / encode on the same kind of sample.
@@ -54,7 +54,8 @@ from ullt_msgs.msg import WingKinematics, WingLoads  # noqa: E402
 import ullt_ros.ros.testing as H  # noqa: E402
 
 TARGET_RATIO = 1.5            # node p99 / relay p99
-STALLED = 3.0                 # a relay run with a p99 this many times its best run's
+STALLED = 3.0                 # a relay run with a p99 over this many times its best run's
+                              # gives no verdict ("stall in relay run")
 BUSY_SHARE = 0.7              # of one core: above it, queueing delays grow without bound
 LEAD_IN = 3.0                 # s of sim samples while DDS matching completes
 STAGES = ("decode_other", "estimate_encode", "publish", "record_enqueue", "rerun_enqueue")
@@ -111,14 +112,15 @@ class Stamps:
         return np.array(rows, dtype=np.int64).reshape(-1, 2)
 
 
-def window(rows, rate, skip_s=0.5):
-    """(received, sent, p50, p99 [ms]) over the stamps after the first ``skip_s``."""
+def window(rows, rate, skip_s=0.5, expected=0):
+    """(received, sent, p50, p99 [ms]) over the stamps after the first ``skip_s``; a path that
+    delivered nothing lost all ``expected`` samples."""
     if rows.size == 0:
-        return 0, 0, math.nan, math.nan
+        return 0, expected, math.nan, math.nan
     rows = rows[rows[:, 0] >= rows[:, 0].min() + int(skip_s * 1e9)]
     s = np.unique(rows[:, 0])
     if s.size == 0:
-        return 0, 0, math.nan, math.nan
+        return 0, expected, math.nan, math.nan
     sent = int(round((s[-1] - s[0]) * 1e-9 * rate)) + 1
     lat = (rows[:, 1] - rows[:, 0]) * 1e-6
     return s.size, sent, float(np.percentile(lat, 50)), float(np.percentile(lat, 99))
@@ -291,6 +293,8 @@ def main():
                     help="runs of every row (relay and node alternately); the verdict "
                          "compares each path's best run")
     args = ap.parse_args()
+    if args.repeat < 1:
+        ap.error("--repeat must be at least 1")
     rows = [(float(r.split(":")[0]), r.split(":")[1] == "on") for r in args.rows.split(",")]
     import psutil
     load0 = os.getloadavg()
@@ -346,11 +350,12 @@ def main():
             try:
                 for rep, (rate, outputs) in ((r, x) for r in range(args.repeat) for x in rows):
                     tag = f"{int(rate)}_{'on' if outputs else 'off'}_{'h' if hog else 'i'}{rep}"
+                    expected = int(round(args.seconds * rate))
                     b.rec["relay"].take()
                     b.take_kin("relay")
                     b.run_sim(f"relay_{tag}", rate, "/relay/kinematics", (relay.pid,))
                     rows_r, kin_r = b.rec["relay"].take(), b.take_kin("relay")
-                    relay_fig = window(rows_r, rate) + added(rows_r, kin_r)
+                    relay_fig = window(rows_r, rate, expected=expected) + added(rows_r, kin_r)
                     p = nodes[outputs]
                     d0 = node_counts(b.fresh_diag(p.name))
                     b.rec[p.name].take()
@@ -358,7 +363,7 @@ def main():
                     cpu = b.run_sim(f"node_{tag}", rate, f"/{p.name}/kinematics",
                                     (p.pid, *out_pid[outputs]))
                     rows_n, kin_n = b.rec[p.name].take(), b.take_kin(p.name)
-                    node_fig = window(rows_n, rate) + added(rows_n, kin_n)
+                    node_fig = window(rows_n, rate, expected=expected) + added(rows_n, kin_n)
                     d = b.fresh_diag(p.name)
                     d1 = node_counts(d)
                     results.append(dict(state=state, rate=rate, outputs=outputs, rep=rep,
@@ -371,8 +376,9 @@ def main():
                                         queue_kb=d.get("output_queue_kb", "-")))
                     print(f"  {state[:4]} {rate:5.0f}/s outputs {'on ' if outputs else 'off'} "
                           f"run {rep + 1}: relay p99 {relay_fig[3]:.3f} ms (adds "
-                          f"{relay_fig[5]:.3f}), node p99 {node_fig[3]:.3f} ms (adds "
-                          f"{node_fig[5]:.3f}), lost {node_fig[1] - node_fig[0]}", flush=True)
+                          f"{_f(relay_fig[5], 0)}), node p99 {node_fig[3]:.3f} ms (adds "
+                          f"{_f(node_fig[5], 0)}), lost {node_fig[1] - node_fig[0]}",
+                          flush=True)
             finally:
                 if hog_proc is not None:
                     hog_proc.kill()
@@ -380,6 +386,12 @@ def main():
     finally:
         b.close()
     print_tables(results, args)
+
+
+def _best(values) -> float:
+    """The lowest of ``values``, nan if any is nan (a run without figures spoils the row)."""
+    v = list(values)
+    return min(v) if v and all(math.isfinite(x) for x in v) else math.nan
 
 
 def _ratio(node: float, relay: float) -> float:
@@ -408,9 +420,11 @@ def print_tables(results, args):
         cpu = "/".join(f"{c:.0f}" for c in r["cpu"])
         ratio, aratio = _ratio(nd[3], rl[3]), _ratio(nd[5], rl[5])
         ok = "ok" if (nd[1] - nd[0] == 0 and ratio <= TARGET_RATIO) else "MISS"
-        best = min(x["relay"][3] for x in groups[(r["state"], r["rate"], r["outputs"])])
-        if rl[1] - rl[0] > 0 or rl[3] > STALLED * best:
-            ok = "relay stalled"             # no verdict from this run
+        best = _best(x["relay"][3] for x in groups[(r["state"], r["rate"], r["outputs"])])
+        if not math.isfinite(nd[3]):
+            ok = "MISS (no loads)"
+        elif rl[1] - rl[0] > 0 or not rl[3] <= STALLED * best:
+            ok = "stall in relay run"        # no verdict from this run
         print(f"{r['state'][:10]:10s} {r['rate']:6.0f} {'on' if r['outputs'] else 'off':>7s} "
               f"{r['rep'] + 1:3d} | "
               f"{rl[1] - rl[0]:>6d}/{rl[1]:<8d} {rl[2]:6.3f} {rl[3]:6.3f} {_f(rl[5], 6)} | "
@@ -422,8 +436,8 @@ def print_tables(results, args):
           "2 ms burst period for both paths; adds: the path's own share, its output's receipt "
           "minus the receipt of the same stamp's kinematics at the probe (a stall of the sim "
           "or of the probe cancels); skipped: samples the node itself skipped over capacity, "
-          f"recorded and not answered, part of its loss; relay stalled: the relay lost samples "
-          f"or its p99 was over {STALLED:g}x its best run's)")
+          f"recorded and not answered, part of its loss; stall in relay run: the relay lost "
+          f"samples or its p99 was over {STALLED:g}x its best run's, whatever stalled)")
     print(f"\nverdict per row, on the best of its {args.repeat} run(s) for each path (the lowest "
           f"p99 of the relay's runs against the lowest of the node's: a stall of a few hundred "
           f"ms, which either path meets now and then, the relay too, spoils the run it falls "
@@ -433,11 +447,11 @@ def print_tables(results, args):
           f"{'adds ratio':>10s} | target")
     for (state, rate, outputs), rs in groups.items():
         lost = sum(r["node"][1] - r["node"][0] for r in rs)
-        best_relay = min(r["relay"][3] for r in rs)
-        best_node = min(r["node"][3] for r in rs)
+        best_relay = _best(r["relay"][3] for r in rs)
+        best_node = _best(r["node"][3] for r in rs)
         ratio = _ratio(best_node, best_relay)
         per_run = " ".join(f"{_ratio(r['node'][3], r['relay'][3]):.2f}" for r in rs)
-        aratio = _ratio(min(r["node"][5] for r in rs), min(r["relay"][5] for r in rs))
+        aratio = _ratio(_best(r["node"][5] for r in rs), _best(r["relay"][5] for r in rs))
         ok = "ok" if lost == 0 and ratio <= TARGET_RATIO else "MISS"
         print(f"{state[:10]:10s} {rate:6.0f} {'on' if outputs else 'off':>7s} | {lost:9d} "
               f"{best_relay:14.3f} {best_node:6.3f} {ratio:5.2f}x | {per_run:>22s} "

@@ -9,7 +9,6 @@ with real rclpy and a real SIGINT, the second what the node does with it.
 from __future__ import annotations
 
 import json
-import math
 import subprocess
 import textwrap
 import time
@@ -29,9 +28,9 @@ PROBE = textwrap.dedent("""
     data = serialize_message(JointState(name=["flap", "pitch"], position=[0.1, 0.2]))
     out = {"wrapped": [], "bare": 0}
     for attempt in range(30):       # until a SIGINT lands inside the deserializer
-        threading.Timer(0.02, os.kill, (os.getpid(), signal.SIGINT)).start()
         deadline = time.monotonic() + 5.0
         try:
+            threading.Timer(0.02, os.kill, (os.getpid(), signal.SIGINT)).start()
             while time.monotonic() < deadline:
                 try:
                     deserialize_message(data, JointState)
@@ -40,9 +39,9 @@ PROBE = textwrap.dedent("""
                     break
             else:
                 out["no_signal"] = True
-        except KeyboardInterrupt:   # landed in this loop's own bytecode instead
+        except KeyboardInterrupt:   # landed in Python code (this loop's, rclpy's) instead
             out["bare"] += 1
-        if out["wrapped"]:
+        if out["wrapped"] or out.get("no_signal"):
             break
     try:
         deserialize_message(b"\\x00\\x01\\x00\\x00garbage", JointState)
@@ -64,14 +63,16 @@ def test_rclpy_deserializer_wraps_a_ctrl_c():
     assert out["wrapped"], out                   # a SIGINT met the deserializer
     name, interrupted = out["wrapped"][0]
     assert name == "TypeError" and interrupted is True, out
-    assert out["garbage"][1] is False, out       # garbage is not an interrupt
+    assert "garbage" in out, out                 # the garbage bytes did not decode
+    assert out["garbage"][1] is False, out       # and their error is not an interrupt
 
 
 @pytest.mark.timeout(120)
 def test_interrupted_decode_stops_the_node_and_rejects_nothing(tmp_path):
-    """A decode that fails because of Ctrl-C: KeyboardInterrupt out of the callback (the spin
-    loop's clean shutdown), the sample recorded, not rejected and not warned about. Garbage
-    bytes beside it are still rejected as undecodable and recorded too."""
+    """A decode that fails because of Ctrl-C, wrapped (rclpy's deserializer) or not:
+    KeyboardInterrupt out of the callback (the spin loop's clean shutdown), the sample
+    recorded, not rejected and not warned about. Garbage bytes beside it are still rejected
+    as undecodable and recorded too."""
     from rclpy.serialization import serialize_message
 
     from ullt_ros.formats.bag_reader import read_bag
@@ -84,6 +85,9 @@ def test_interrupted_decode_stops_the_node_and_rejects_nothing(tmp_path):
             raise TypeError("Unable to convert function return value to a Python type!") \
                 from ki
 
+    def plain(_data: bytes):
+        raise KeyboardInterrupt
+
     def garbage(_data: bytes):
         raise RuntimeError("Failed to deserialize ROS message")
 
@@ -91,14 +95,20 @@ def test_interrupted_decode_stops_the_node_and_rejects_nothing(tmp_path):
     good = serialize_message(kinematics_msg(1_000_000_000, (0.005, 0.0, 0.0), speed=0.1))
     with node_in_this_process("-p", "record:=true", "-p", f"record_path:={bag}",
                               "-r", "__ns:=/interrupt") as node:
+        t_before = time.time_ns()
         with pytest.raises(KeyboardInterrupt):
             node._on_bytes(good, "kinematics", interrupted, time.perf_counter())
         assert node.counts["rejected"] == 0
         assert node.counts["unanswered_shutdown"] == 1
+        with pytest.raises(KeyboardInterrupt):   # Ctrl-C in the decode's Python code itself
+            node._on_bytes(good, "kinematics", plain, time.perf_counter())
+        assert node.counts["rejected"] == 0
+        assert node.counts["unanswered_shutdown"] == 2
         node._on_bytes(b"\x00\x01\x00\x00garbage", "kinematics", garbage, time.perf_counter())
         assert node.counts["rejected"] == node.counts["rejected_undecodable"] == 1
-        assert node.counts["received"] == 2 and node.counts["published"] == 0
+        assert node.counts["received"] == 3 and node.counts["published"] == 0
+        t_after = time.time_ns()
     topic = "/interrupt/loads_node/kinematics"
     recs = [r for r in read_bag(bag).records if r.topic == topic]
-    assert [bytes(r.data) for r in recs] == [good, b"\x00\x01\x00\x00garbage"]
-    assert all(math.isfinite(r.log_time_ns) for r in recs)
+    assert [bytes(r.data) for r in recs] == [good, good, b"\x00\x01\x00\x00garbage"]
+    assert all(t_before <= r.log_time_ns <= t_after for r in recs)   # logged on receipt

@@ -433,6 +433,10 @@ class LoadsNode(Node):
             self._record(key, data)
             self._reject(exc.reason, str(exc))
             return
+        except KeyboardInterrupt:                  # Ctrl-C in the decode's Python code
+            self._record(key, data)
+            self.counts["unanswered_shutdown"] += 1
+            raise
         except Exception as exc:                   # garbage bytes: count, never die
             self._record(key, data)
             if _interrupted(exc):
