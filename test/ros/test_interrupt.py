@@ -1,21 +1,25 @@
-"""Ctrl-C while a sample is being decoded: the node stops, and counts no rejection.
+"""Ctrl-C while a callback runs: the node stops between callbacks, counts no rejection.
 
 rclpy's deserializer builds the Python message in C++; a KeyboardInterrupt raised in the
 middle of that comes out as a TypeError ("Unable to convert function return value") whose
 cause is the KeyboardInterrupt. The node used to count such a sample as undecodable and warn
 about it on the way down (a CI run of test_examples met it). The first test shows the shape
-with real rclpy and a real SIGINT, the second what the node does with it.
+with real rclpy and a real SIGINT, the second what the node does with it should one arrive
+(a node embedded in a program that raises on Ctrl-C). The last one: the nodes' own main()
+(``spin.spin_node``) raises no KeyboardInterrupt on the first Ctrl-C at all, so a callback
+is never cut in half nor logged as a FATAL exception.
 """
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import textwrap
 import time
 
 import pytest
 
-from ullt_ros.ros.testing import BIN, node_in_this_process
+from ullt_ros.ros.testing import BIN, node_in_this_process, random_domain, ros_env
 
 PROBE = textwrap.dedent("""
     import json, os, signal, threading, time
@@ -112,3 +116,58 @@ def test_interrupted_decode_stops_the_node_and_rejects_nothing(tmp_path):
     recs = [r for r in read_bag(bag).records if r.topic == topic]
     assert [bytes(r.data) for r in recs] == [good, good, b"\x00\x01\x00\x00garbage"]
     assert all(t_before <= r.log_time_ns <= t_after for r in recs)   # logged on receipt
+
+
+BUSY = textwrap.dedent("""
+    import time
+    from rclpy.node import Node
+    from ullt_ros.ros.spin import spin_node
+
+    class Busy(Node):
+        def __init__(self):
+            super().__init__("busy_node")
+            self.ticks = 0
+            self.create_timer(0.01, self._tick)
+
+        def _tick(self):
+            self.ticks += 1
+            if self.ticks == 1:
+                print("spinning", flush=True)
+            end = time.perf_counter() + 0.05
+            while time.perf_counter() < end:   # Python bytecode all along: where a raised
+                pass                           # KeyboardInterrupt lands
+            print("tick done", self.ticks, flush=True)
+
+        def destroy_node(self):
+            print("destroyed after", self.ticks, "ticks", flush=True)
+            super().destroy_node()
+
+    spin_node(Busy)
+    print("exited", flush=True)
+""")
+
+
+@pytest.mark.timeout(60)
+def test_ctrl_c_stops_spin_node_between_callbacks():
+    """A node whose timer callback is busy in Python nearly all the time, run by the nodes'
+    main() (``spin_node``): SIGINT. It exits 0 after the callback in hand has finished, with
+    no traceback and no FATAL log line (Python's own handler would raise inside it)."""
+    p = subprocess.Popen([str(BIN / "python"), "-c", BUSY], env=ros_env(random_domain()),
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        first = p.stdout.readline()
+        assert first.strip() == "spinning", first
+        time.sleep(0.3)                          # a few ticks: the signal lands inside one
+        p.send_signal(signal.SIGINT)
+        rest, _ = p.communicate(timeout=20)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait(timeout=5)
+    assert p.returncode == 0, rest
+    assert "Traceback" not in rest and "FATAL" not in rest, rest
+    done = [int(line.split()[-1]) for line in rest.splitlines() if line.startswith("tick done")]
+    destroyed = [line for line in rest.splitlines() if line.startswith("destroyed after")]
+    assert len(destroyed) == 1 and rest.rstrip().endswith("exited"), rest
+    ticks = int(destroyed[0].split()[2])
+    assert ticks >= 2 and done and done[-1] == ticks, rest     # no tick cut in half

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import sys
 
 import rclpy
@@ -23,11 +24,35 @@ def make_executor():
     return SingleThreadedExecutor()
 
 
+class _CtrlC:
+    """Ctrl-C handled as SIGTERM is: no KeyboardInterrupt raised wherever the main thread is.
+
+    Python's own SIGINT handler raises one at the next bytecode, inside a subscription
+    callback as often as not: the executor then logs it as a FATAL callback exception with
+    a traceback, and the sample in hand is half processed (inside rclpy's deserializer it
+    even comes out as a TypeError). This handler only notes the request; rclpy's handler,
+    which runs before it, wakes the executor, and the spin loop stops between callbacks.
+    A second Ctrl-C raises KeyboardInterrupt as usual (a shutdown that hangs)."""
+
+    def __init__(self) -> None:
+        self.requested = False
+
+    def install(self) -> None:
+        signal.signal(signal.SIGINT, self._handle)       # before rclpy.init, which chains it
+
+    def _handle(self, signum, frame) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+
 def spin_node(factory, args=None) -> None:
     """Create the node with ``factory()`` and spin it until shutdown (SIGINT/SIGTERM) or until
     its ``done`` attribute becomes true; ``destroy_node`` always runs (it finalizes files).
     The allocator is tuned first (``allocator.tune``: flat resident memory over hours)."""
     allocator.tune()
+    ctrl_c = _CtrlC()
+    ctrl_c.install()
     rclpy.init(args=args)
     node = None
     try:
@@ -41,7 +66,7 @@ def spin_node(factory, args=None) -> None:
         executor = make_executor()
         executor.add_node(node)
         # spin_once in a loop: it returns on shutdown for every executor type
-        while rclpy.ok() and not getattr(node, "done", False):
+        while rclpy.ok() and not getattr(node, "done", False) and not ctrl_c.requested:
             try:
                 executor.spin_once(timeout_sec=0.1)
             except Exception:
