@@ -27,12 +27,13 @@ def make_executor():
 class _CtrlC:
     """Ctrl-C handled as SIGTERM is: no KeyboardInterrupt raised wherever the main thread is.
 
-    Python's own SIGINT handler raises one at the next bytecode, inside a subscription
-    callback as often as not: the executor then logs it as a FATAL callback exception with
-    a traceback, and the sample in hand is half processed (inside rclpy's deserializer it
-    even comes out as a TypeError). This handler only notes the request; rclpy's handler,
-    which runs before it, wakes the executor, and the spin loop stops between callbacks.
-    A second Ctrl-C raises KeyboardInterrupt as usual (a shutdown that hangs)."""
+    Python's own SIGINT handler raises one at the next bytecode, now and then inside a
+    subscription callback (about one Ctrl-C in eight on a streaming loads_node): the executor
+    then logs it as a FATAL callback exception with a traceback, and the sample in hand is
+    half processed (inside rclpy's deserializer it even comes out as a TypeError). This
+    handler only notes the request; rclpy's handler, which runs before it, wakes the
+    executor, and the spin loop stops between callbacks. A second Ctrl-C raises
+    KeyboardInterrupt as usual (a shutdown that hangs)."""
 
     def __init__(self) -> None:
         self.requested = False
