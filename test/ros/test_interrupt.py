@@ -171,3 +171,59 @@ def test_ctrl_c_stops_spin_node_between_callbacks():
     assert len(destroyed) == 1 and rest.rstrip().endswith("exited"), rest
     ticks = int(destroyed[0].split()[2])
     assert ticks >= 2 and done and done[-1] == ticks, rest     # no tick cut in half
+
+
+@pytest.mark.timeout(60)
+def test_quiet_at_shutdown_keeps_the_signature_and_raises_while_the_context_is_ok():
+    """The wrapper rclpy is handed: the signature it reads is the callback's (a timer callback
+    without parameters gets no TimerInfo); a failure is raised while the context is ok and
+    ends the callback quietly once it was shut down under it."""
+    import inspect
+
+    import rclpy
+
+    from ullt_ros.ros.spin import quiet_at_shutdown
+
+    class Holder:
+        def __init__(self, ctx):
+            self.context = ctx
+            self.calls = 0
+
+        def tick(self):
+            self.calls += 1
+            raise RuntimeError("Failed to publish: publisher's context is invalid")
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    h = Holder(ctx)
+    cb = quiet_at_shutdown(h, h.tick)
+    assert len(inspect.signature(cb).parameters) == 0
+    with pytest.raises(RuntimeError):
+        cb()
+    rclpy.shutdown(context=ctx)
+    assert cb() is None and h.calls == 2
+
+
+@pytest.mark.timeout(120)
+def test_context_shut_down_under_the_callbacks_ends_them_quietly(tmp_path):
+    """SIGINT/SIGTERM shut the context down from rclpy's signal thread while a callback may
+    run (bench_ctrl_c met it in 2 stops of 20: a FATAL "publisher's context is invalid").
+    A real node in this process, its context shut down, then its timer and input callbacks
+    as rclpy holds them: no exception, and what they publish is still recorded."""
+    from rclpy.serialization import serialize_message
+
+    from ullt_ros.formats.bag_reader import read_bag
+    from ullt_ros.ros.kinematics_sim import kinematics_msg
+
+    bag = tmp_path / "b"
+    with node_in_this_process("-p", "record:=true", "-p", f"record_path:={bag}",
+                              "-r", "__ns:=/cut") as node:
+        node.context.shutdown()
+        assert not node.context.ok()
+        assert node._diag_timer.callback() is None          # publishes /diagnostics
+        data = serialize_message(kinematics_msg(1_000_000_000, (0.005, 0.0, 0.0), speed=0.1))
+        assert node.kin_sub.callback(data) is None
+        assert node.counts["unsent_diagnostics"] == 1
+    topics = [r.topic for r in read_bag(bag).records]
+    assert topics.count("/diagnostics") == 1, topics
+    assert topics.count("/cut/loads_node/kinematics") == 1, topics

@@ -24,7 +24,7 @@ from ullt_msgs.msg import WingKinematics
 from ullt_ros.core.kinematics import Harmonic, Kinematics, reduced_to_hz
 from ullt_ros.ros import params as P
 from ullt_ros.ros.declare import declare_table, print_help_and_exit
-from ullt_ros.ros.spin import spin_node
+from ullt_ros.ros.spin import quiet_at_shutdown, spin_node
 
 
 def kinematics_msg(stamp_ns: int, q, rates=None, accels=None, *, frame_id: str = "wing",
@@ -88,7 +88,7 @@ class KinematicsSim(Node):
         self.t0 = None          # node-clock seconds at start
         self.wall0 = None
         self.done = False
-        self.create_timer(v["burst_period"], self._tick)
+        self.create_timer(v["burst_period"], quiet_at_shutdown(self, self._tick))
         self.get_logger().info(
             f"{v['motion']} at {self.kin.frequency:.4g} Hz, {v['rate']:g} samples/s")
 

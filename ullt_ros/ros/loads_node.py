@@ -50,7 +50,7 @@ from ullt_ros.ros import diagnostics as D
 from ullt_ros.ros import params as P
 from ullt_ros.ros.declare import declare_table, print_help_and_exit
 from ullt_ros.ros.model import ModelHolder
-from ullt_ros.ros.spin import spin_node
+from ullt_ros.ros.spin import quiet_at_shutdown, spin_node
 
 #: default input QoS: best effort like sensor data, with a history deep enough for 1 kHz
 #: bursts on a loaded machine (rclpy's qos_profile_sensor_data keeps 5)
@@ -105,15 +105,16 @@ class LoadsNode(Node):
         qos = QoSOverridingOptions.with_default_policies()
         # raw subscriptions: the bytes are recorded as received and decoded once here
         self.kin_sub = self.create_subscription(WingKinematics, "~/kinematics",
-                                                self._on_kinematics, INPUT_QOS, raw=True,
-                                                qos_overriding_options=qos)
+                                                quiet_at_shutdown(self, self._on_kinematics),
+                                                INPUT_QOS, raw=True, qos_overriding_options=qos)
         self.js_sub = None
         if self._values["joint_states_topic"]:
             self.js_sub = self.create_subscription(
-                JointState, self._values["joint_states_topic"], self._on_joint_state, INPUT_QOS,
-                raw=True, qos_overriding_options=QoSOverridingOptions.with_default_policies())
-        self._lev_timer = self.create_timer(self._values["lev_warning_period"], self._lev_tick)
-        self._diag_timer = self.create_timer(self._values["diagnostics_period"], self._diag_tick)
+                JointState, self._values["joint_states_topic"],
+                quiet_at_shutdown(self, self._on_joint_state), INPUT_QOS, raw=True,
+                qos_overriding_options=QoSOverridingOptions.with_default_policies())
+        self._lev_timer = self._timer("lev_warning_period", self._lev_tick)
+        self._diag_timer = self._timer("diagnostics_period", self._diag_tick)
         self._diag_t0 = time.monotonic()
         self._output_state()
         self._model_msg: bytes | None = None
@@ -188,7 +189,20 @@ class LoadsNode(Node):
                                            ("diagnostics", DIAGNOSTICS_TYPE, self.diag_pub, bag)):
             if flags:
                 self._route(key, type_name, pub.qos_profile, flags)
-        self._out_timer = self.create_timer(0.1, self._poll_outputs)
+        self._out_timer = self.create_timer(0.1, quiet_at_shutdown(self, self._poll_outputs))
+
+    def _publisher_counts(self, topics) -> dict:
+        """{topic: publishers}; {} once the context is shut down (the graph is gone, the last
+        /diagnostics is still published and recorded)."""
+        try:
+            return {t: self.count_publishers(t) for t in topics}
+        except Exception:
+            if self.context.ok():
+                raise
+            return {}
+
+    def _timer(self, period_param: str, fn):
+        return self.create_timer(self._values[period_param], quiet_at_shutdown(self, fn))
 
     def _route(self, key: str, type_name: str, qos, flags: int) -> None:
         self._routes[key] = (self.outputs.add_topic(self.topics[key], type_name, qos), flags)
@@ -284,7 +298,13 @@ class LoadsNode(Node):
         if key in self._listened and not self._is_listened(key, pub):
             self.counts[f"unsent_{key}"] += 1
         else:
-            pub.publish(data)
+            try:
+                pub.publish(data)
+            except Exception:
+                if self.context.ok():
+                    raise
+                self.counts[f"unsent_{key}"] += 1    # shut down under this callback: the
+                                                     # answer is still recorded
         if p is not None:
             p.add("publish", time.perf_counter_ns() - t0)
         self._record(key, data, stamp_ns)
@@ -360,7 +380,7 @@ class LoadsNode(Node):
                                ("diagnostics_period", "_diag_timer", self._diag_tick)):
             if any(p.name == name for p in changes):
                 self.destroy_timer(getattr(self, attr))
-                setattr(self, attr, self.create_timer(self._values[name], cb))
+                setattr(self, attr, self._timer(name, cb))
 
     def _model_changed(self, est: LoadEstimator | None, error: str) -> None:
         """After a (re)build or a flow change: a new pipeline and the latched ~/model."""
@@ -517,7 +537,7 @@ class LoadsNode(Node):
             locked=bool(est is not None and est.locked), k=self._last_k,
             build_error=self.model.error, rebuilding=self.model.rebuilding,
             latencies_ms=np.array(self._latency) * 1e3, stamp_gaps=gaps,
-            publishers={t: self.count_publishers(t) for t in inputs},
+            publishers=self._publisher_counts(inputs),
             waiting_for_clock=self.get_clock().now().nanoseconds == 0,
             recording=self._bag_path,
             recording_error=(out.status.bag_error if out is not None else "")

@@ -1,6 +1,7 @@
 """The ``main()`` shared by the package's nodes: init, spin, clean shutdown on Ctrl-C/SIGTERM."""
 from __future__ import annotations
 
+import functools
 import os
 import signal
 import sys
@@ -45,6 +46,24 @@ class _CtrlC:
         if self.requested:
             raise KeyboardInterrupt
         self.requested = True
+
+
+def quiet_at_shutdown(node, fn):
+    """``fn`` as a callback of ``node`` that ends quietly, returning None, when it fails
+    because the context was shut down under it: SIGINT/SIGTERM shut it down from rclpy's
+    signal thread while the main thread may be inside a callback, whose next publish then
+    raises "publisher's context is invalid" (the executor would log it as a FATAL callback
+    exception with a traceback). Any other failure is raised as before. ``fn``'s signature
+    is kept (rclpy reads it: a timer callback with a parameter gets a TimerInfo)."""
+    @functools.wraps(fn)
+    def callback(*args):
+        try:
+            return fn(*args)
+        except Exception:
+            if node.context.ok():
+                raise
+            return None
+    return callback
 
 
 def spin_node(factory, args=None) -> None:

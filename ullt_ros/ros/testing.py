@@ -396,7 +396,7 @@ def node_in_this_process(*ros_args):
         yield node
     finally:
         node.destroy_node()
-        rclpy.shutdown(context=ctx)
+        rclpy.try_shutdown(context=ctx)          # (a test may have shut it down already)
 
 
 @contextlib.contextmanager
