@@ -8,7 +8,7 @@ Each stop: loads_node with config/mav_air.yaml (JointState input, best effort) o
 ROS_DOMAIN_ID, examples/mav_joint_state_publisher.py at --rate samples/s, --seconds of
 streaming, then SIGINT to the node (as Ctrl-C in its terminal; --signal TERM: as a launch
 system or a container stop). Counted over the stops: exit
-codes, the time from SIGINT to exit, and the logs holding a traceback or a FATAL line (a
+codes, the time from the signal to exit, and the logs holding a traceback or a FATAL line (a
 KeyboardInterrupt raised inside a callback) or a "rejected sample" (a good sample counted
 as bad on the way down). The test of the mechanism is test/ros/test_interrupt.py; this is
 its rate in the field, which a few runs of the test could not show.

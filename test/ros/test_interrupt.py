@@ -131,9 +131,8 @@ BUSY = textwrap.dedent("""
 
         def _tick(self):
             self.ticks += 1
-            if self.ticks == 1:
-                print("spinning", flush=True)
-            end = time.perf_counter() + 0.05
+            print("tick start", self.ticks, flush=True)
+            end = time.perf_counter() + 0.3
             while time.perf_counter() < end:   # Python bytecode all along: where a raised
                 pass                           # KeyboardInterrupt lands
             print("tick done", self.ticks, flush=True)
@@ -149,28 +148,34 @@ BUSY = textwrap.dedent("""
 
 @pytest.mark.timeout(60)
 def test_ctrl_c_stops_spin_node_between_callbacks():
-    """A node whose timer callback is busy in Python nearly all the time, run by the nodes'
-    main() (``spin_node``): SIGINT. It exits 0 after the callback in hand has finished, with
-    no traceback and no FATAL log line (Python's own handler would raise inside it)."""
+    """A node whose timer callback is busy in Python for 300 ms at a time, run by the nodes'
+    main() (``spin_node``): SIGINT while its second tick runs. It exits 0 after that tick has
+    finished, with no traceback and no FATAL log line (Python's own handler would raise
+    inside it)."""
     p = subprocess.Popen([str(BIN / "python"), "-c", BUSY], env=ros_env(random_domain()),
                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    seen = []
     try:
-        first = p.stdout.readline()
-        assert first.strip() == "spinning", first
-        time.sleep(0.3)                          # a few ticks: the signal lands inside one
-        p.send_signal(signal.SIGINT)
-        rest, _ = p.communicate(timeout=20)
+        for line in p.stdout:                    # (the test's timeout bounds this wait)
+            seen.append(line)
+            if line.startswith("tick start 2"):  # one tick over, the next one busy
+                break
+        p.send_signal(signal.SIGINT)             # lands inside tick 2 (300 ms long)
+        rest = p.stdout.read()
+        p.wait(timeout=20)
     finally:
         if p.poll() is None:
             p.kill()
             p.wait(timeout=5)
-    assert p.returncode == 0, rest
-    assert "Traceback" not in rest and "FATAL" not in rest, rest
-    done = [int(line.split()[-1]) for line in rest.splitlines() if line.startswith("tick done")]
-    destroyed = [line for line in rest.splitlines() if line.startswith("destroyed after")]
-    assert len(destroyed) == 1 and rest.rstrip().endswith("exited"), rest
+    text = "".join(seen) + rest
+    lines = text.splitlines()
+    assert p.returncode == 0, text
+    assert "Traceback" not in text and "FATAL" not in text, text
+    done = [int(line.split()[-1]) for line in lines if line.startswith("tick done")]
+    destroyed = [line for line in lines if line.startswith("destroyed after")]
+    assert len(destroyed) == 1 and "exited" in lines, text
     ticks = int(destroyed[0].split()[2])
-    assert ticks >= 2 and done and done[-1] == ticks, rest     # no tick cut in half
+    assert ticks >= 2 and done and done[-1] == ticks, text     # no tick cut in half
 
 
 @pytest.mark.timeout(60)
@@ -224,6 +229,8 @@ def test_context_shut_down_under_the_callbacks_ends_them_quietly(tmp_path):
         data = serialize_message(kinematics_msg(1_000_000_000, (0.005, 0.0, 0.0), speed=0.1))
         assert node.kin_sub.callback(data) is None
         assert node.counts["unsent_diagnostics"] == 1
+        assert node.counts["unsent_loads"] == 1                # the answer to the sample
     topics = [r.topic for r in read_bag(bag).records]
     assert topics.count("/diagnostics") == 1, topics
     assert topics.count("/cut/loads_node/kinematics") == 1, topics
+    assert topics.count("/cut/loads_node/loads") == 1, topics

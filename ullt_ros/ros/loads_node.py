@@ -316,7 +316,13 @@ class LoadsNode(Node):
         entry = self._listened[key]
         now = time.monotonic()
         if now - entry[0] >= SUBSCRIBER_CHECK:
-            entry[0], entry[1] = now, pub.get_subscription_count() > 0
+            try:
+                matched = pub.get_subscription_count() > 0
+            except Exception:
+                if self.context.ok():
+                    raise
+                matched = False                # shut down: counted unsent, still recorded
+            entry[0], entry[1] = now, matched
         return entry[1]
 
     def _output_counts(self) -> Counter:

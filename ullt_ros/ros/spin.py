@@ -5,6 +5,7 @@ import functools
 import os
 import signal
 import sys
+import threading
 
 import rclpy
 from rclpy.exceptions import ParameterException
@@ -32,15 +33,25 @@ class _CtrlC:
     subscription callback (about one Ctrl-C in eight on a streaming loads_node): the executor
     then logs it as a FATAL callback exception with a traceback, and the sample in hand is
     half processed (inside rclpy's deserializer it even comes out as a TypeError). This
-    handler only notes the request; rclpy's handler, which runs before it, wakes the
-    executor, and the spin loop stops between callbacks. A second Ctrl-C raises
-    KeyboardInterrupt as usual (a shutdown that hangs)."""
+    handler only notes the request. rclpy's handler, which runs before it, shuts the context
+    down and wakes the executor, which ends the spin loop between callbacks; the flag ends
+    it where rclpy's handler was not installed yet. A second Ctrl-C raises KeyboardInterrupt
+    as usual (a shutdown that hangs). ``restore`` puts the previous handler back."""
 
     def __init__(self) -> None:
         self.requested = False
+        self._previous: object = None
 
     def install(self) -> None:
-        signal.signal(signal.SIGINT, self._handle)       # before rclpy.init, which chains it
+        """Before rclpy.init, which chains its handler to this one (main thread only)."""
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.getsignal(signal.SIGINT)
+            signal.signal(signal.SIGINT, self._handle)
+
+    def restore(self) -> None:
+        if self._previous is not None and signal.getsignal(signal.SIGINT) == self._handle:
+            signal.signal(signal.SIGINT, self._previous)  # type: ignore[arg-type]
+        self._previous = None
 
     def _handle(self, signum, frame) -> None:
         if self.requested:
@@ -49,12 +60,14 @@ class _CtrlC:
 
 
 def quiet_at_shutdown(node, fn):
-    """``fn`` as a callback of ``node`` that ends quietly, returning None, when it fails
-    because the context was shut down under it: SIGINT/SIGTERM shut it down from rclpy's
-    signal thread while the main thread may be inside a callback, whose next publish then
-    raises "publisher's context is invalid" (the executor would log it as a FATAL callback
-    exception with a traceback). Any other failure is raised as before. ``fn``'s signature
-    is kept (rclpy reads it: a timer callback with a parameter gets a TimerInfo)."""
+    """``fn`` as a callback of ``node`` that ends quietly, returning None, when it fails once
+    the context is shut down: SIGINT/SIGTERM shut it down from rclpy's signal thread while
+    the main thread may be inside a callback, whose next publish or graph query then raises
+    "context is invalid" (the executor would log it as a FATAL callback exception with a
+    traceback). While the context is ok, every failure is raised as before; after, every
+    Exception ends the callback (whatever its cause: the process is stopping). ``fn``'s
+    signature is kept for rclpy to read (newer rclpy passes a TimerInfo to a timer callback
+    that takes a parameter)."""
     @functools.wraps(fn)
     def callback(*args):
         try:
@@ -76,9 +89,13 @@ def spin_node(factory, args=None) -> None:
     rclpy.init(args=args)
     node = None
     try:
+        if ctrl_c.requested:                   # Ctrl-C before rclpy's handler was installed
+            return
         try:
             node = factory()
         except (ValueError, RuntimeError, ParameterException) as exc:
+            if ctrl_c.requested or not rclpy.ok():
+                return                         # Ctrl-C/SIGTERM while building: no error
             # a refused configuration: one line naming the reason, exit status 2
             name = os.path.basename(sys.argv[0]) or "node"
             print(f"{name}: error: {exc}".replace("\n", " "), file=sys.stderr, flush=True)
@@ -99,3 +116,4 @@ def spin_node(factory, args=None) -> None:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        ctrl_c.restore()
