@@ -50,7 +50,7 @@ from ullt_ros.ros import diagnostics as D
 from ullt_ros.ros import params as P
 from ullt_ros.ros.declare import declare_table, print_help_and_exit
 from ullt_ros.ros.model import ModelHolder
-from ullt_ros.ros.spin import quiet_at_shutdown, spin_node
+from ullt_ros.ros.spin import or_at_shutdown, quiet_at_shutdown, spin_node
 
 #: default input QoS: best effort like sensor data, with a history deep enough for 1 kHz
 #: bursts on a loaded machine (rclpy's qos_profile_sensor_data keeps 5)
@@ -194,12 +194,7 @@ class LoadsNode(Node):
     def _publisher_counts(self, topics) -> dict:
         """{topic: publishers}; {} once the context is shut down (the graph is gone, the last
         /diagnostics is still published and recorded)."""
-        try:
-            return {t: self.count_publishers(t) for t in topics}
-        except Exception:
-            if self.context.ok():
-                raise
-            return {}
+        return or_at_shutdown(self, {}, lambda: {t: self.count_publishers(t) for t in topics})
 
     def _timer(self, period_param: str, fn):
         return self.create_timer(self._values[period_param], quiet_at_shutdown(self, fn))
@@ -295,16 +290,16 @@ class LoadsNode(Node):
             if key == "loads" and p.mark:
                 p.add("estimate_encode", t0 - p.mark)
                 p.mark = 0
-        if key in self._listened and not self._is_listened(key, pub):
-            self.counts[f"unsent_{key}"] += 1
-        else:
-            try:
+        try:                               # (or_at_shutdown inline: once per publish)
+            sent = key not in self._listened or self._is_listened(key, pub)
+            if sent:
                 pub.publish(data)
-            except Exception:
-                if self.context.ok():
-                    raise
-                self.counts[f"unsent_{key}"] += 1    # shut down under this callback: the
-                                                     # answer is still recorded
+        except Exception:                  # the context shut down under this callback:
+            if self.context.ok():          # unsent, still recorded
+                raise
+            sent = False
+        if not sent:
+            self.counts[f"unsent_{key}"] += 1
         if p is not None:
             p.add("publish", time.perf_counter_ns() - t0)
         self._record(key, data, stamp_ns)
@@ -316,13 +311,7 @@ class LoadsNode(Node):
         entry = self._listened[key]
         now = time.monotonic()
         if now - entry[0] >= SUBSCRIBER_CHECK:
-            try:
-                matched = pub.get_subscription_count() > 0
-            except Exception:
-                if self.context.ok():
-                    raise
-                matched = False                # shut down: counted unsent, still recorded
-            entry[0], entry[1] = now, matched
+            entry[0], entry[1] = now, pub.get_subscription_count() > 0
         return entry[1]
 
     def _output_counts(self) -> Counter:
@@ -459,17 +448,16 @@ class LoadsNode(Node):
             self._record(key, data)
             self._reject(exc.reason, str(exc))
             return
-        except KeyboardInterrupt:                  # Ctrl-C in the decode's Python code
-            self._record(key, data)
-            self.counts["unanswered_shutdown"] += 1
-            raise
-        except Exception as exc:                   # garbage bytes: count, never die
+        except (Exception, KeyboardInterrupt) as exc:   # garbage bytes: count, never die
             self._record(key, data)
             if _interrupted(exc):
-                # Ctrl-C inside rclpy's C++ deserializer comes out as a TypeError whose
-                # cause is the KeyboardInterrupt: the bytes were good, the process is
-                # stopping. Recorded, not answered, not a rejection; stop as Ctrl-C does.
+                # a Ctrl-C that raised (a node embedded in a program of its own; spin_node
+                # raises none): the bytes were good, the process is stopping. Recorded, not
+                # answered, not a rejection; the interrupt goes on. Inside rclpy's C++
+                # deserializer it comes out as a TypeError caused by the KeyboardInterrupt.
                 self.counts["unanswered_shutdown"] += 1
+                if isinstance(exc, KeyboardInterrupt):
+                    raise
                 raise KeyboardInterrupt from exc
             self._reject("undecodable", f"{key} message: {type(exc).__name__}: {exc}")
             return
@@ -570,7 +558,7 @@ class LoadsNode(Node):
 
 
 def _interrupted(exc: BaseException) -> bool:
-    """True when ``exc`` wraps a KeyboardInterrupt (its ``__cause__``/``__context__`` chain)."""
+    """True when ``exc`` is or wraps a KeyboardInterrupt (its ``__cause__``/``__context__``)."""
     seen: set[int] = set()
     e: BaseException | None = exc
     while e is not None and id(e) not in seen:

@@ -59,23 +59,28 @@ class _CtrlC:
         self.requested = True
 
 
+def or_at_shutdown(node, default, fn, *args):
+    """``fn(*args)``, or ``default`` when it fails once ``node``'s context is shut down:
+    SIGINT/SIGTERM shut it down from rclpy's signal thread while the main thread may be
+    inside a callback, whose next publish or graph query then raises "context is invalid".
+    While the context is ok, every failure is raised as before; after, every Exception gives
+    ``default`` (whatever its cause: the process is stopping)."""
+    try:
+        return fn(*args)
+    except Exception:
+        if node.context.ok():
+            raise
+        return default
+
+
 def quiet_at_shutdown(node, fn):
     """``fn`` as a callback of ``node`` that ends quietly, returning None, when it fails once
-    the context is shut down: SIGINT/SIGTERM shut it down from rclpy's signal thread while
-    the main thread may be inside a callback, whose next publish or graph query then raises
-    "context is invalid" (the executor would log it as a FATAL callback exception with a
-    traceback). While the context is ok, every failure is raised as before; after, every
-    Exception ends the callback (whatever its cause: the process is stopping). ``fn``'s
-    signature is kept for rclpy to read (newer rclpy passes a TimerInfo to a timer callback
-    that takes a parameter)."""
+    the context is shut down (``or_at_shutdown``; the executor would log the failure as a
+    FATAL callback exception with a traceback). ``fn``'s signature is kept for rclpy to read
+    (newer rclpy passes a TimerInfo to a timer callback that takes a parameter)."""
     @functools.wraps(fn)
     def callback(*args):
-        try:
-            return fn(*args)
-        except Exception:
-            if node.context.ok():
-                raise
-            return None
+        return or_at_shutdown(node, None, fn, *args)
     return callback
 
 
