@@ -644,3 +644,30 @@ def test_harmonic_locks_when_the_window_exceeds_the_buffer():
     sol = ULLTSolver(wing).solve(k, heave(), stations=est.table.stations)
     amp = np.max(np.abs([o.CL for o in last]))
     assert amp == pytest.approx(abs(sol.CL) * h0 / c, rel=1e-2)
+
+
+# -- the harmonic tracker's order statistics, against numpy's definitions ----------------------
+def test_percentiles_are_numpys_linear_percentiles():
+    """``harmonic.percentiles`` (one sort) gives exactly ``np.percentile``'s numbers, ties,
+    single rows and the 0 / 100 ends included: the tracker's thresholds do not move."""
+    from ullt_ros.estimation.harmonic import percentiles
+    rng = np.random.default_rng(3)
+    for n in [*range(1, 70), 255, 256, 2548, 6283]:
+        x = rng.standard_normal((n, 3)) * rng.uniform(0.01, 10.0)
+        if n % 3 == 0:
+            x = np.round(x, 1)                     # ties
+        for pcts in ((5.0, 95.0), (0.0, 100.0), (50.0,), (90.0, 10.0)):
+            assert np.array_equal(percentiles(x, pcts), np.percentile(x, pcts, axis=0)), \
+                (n, pcts)
+
+
+def test_median5_is_the_median_of_five():
+    """The selection network's median of five arrays, every 5-tuple of 5 values (ties
+    included) and random ones, is ``np.median`` of them."""
+    import itertools
+
+    from ullt_ros.estimation.harmonic import median5
+    v = np.array(list(itertools.product(range(5), repeat=5)), dtype=float)
+    assert np.array_equal(median5(*v.T), np.median(v, axis=1))
+    x = np.random.default_rng(4).standard_normal((5, 1000, 3))
+    assert np.array_equal(median5(*x), np.median(x, axis=0))

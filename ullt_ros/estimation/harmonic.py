@@ -338,8 +338,7 @@ class HarmonicTracker:
         m = n - 2 - a
         interior = np.zeros(n, dtype=bool)
         if m > 0:
-            win = np.stack([q[a - 2 + j:n - 4 + j] for j in range(5)])   # (5, m, 3)
-            dev = np.abs(q[a:n - 2] - np.median(win, axis=0))
+            dev = np.abs(q[a:n - 2] - median5(*(q[a - 2 + j:n - 4 + j] for j in range(5))))
             sig = 1.4826 * np.median(dev, axis=0)
             thr = np.maximum(np.maximum(HAMPEL_K * sig, HAMPEL_FLOOR * amp), floor)
             interior[a:n - 2] = (dev > thr).any(axis=1)
@@ -368,7 +367,7 @@ class HarmonicTracker:
 
     @staticmethod
     def _amplitude(q) -> np.ndarray:
-        lo, hi = np.percentile(q, AMPLITUDE_PERCENTILES, axis=0)
+        lo, hi = percentiles(q, AMPLITUDE_PERCENTILES)
         return 0.5 * (hi - lo)
 
     def _trim(self, keep: np.ndarray) -> None:
@@ -388,7 +387,7 @@ def dominant_crossings(t, q):
     (None, empty) if nothing moves."""
     if q.shape[0] == 0:
         return None, np.empty(0)
-    lo, hi = np.percentile(q, AMPLITUDE_PERCENTILES, axis=0)
+    lo, hi = percentiles(q, AMPLITUDE_PERCENTILES)
     amps = 0.5 * (hi - lo)
     ch = int(np.argmax(amps))
     amp = float(amps[ch])
@@ -396,6 +395,32 @@ def dominant_crossings(t, q):
         return None, np.empty(0)
     x = q[:, ch] - np.mean(q[:, ch])
     return x, _upward_crossings(t, x, CROSSING_HYSTERESIS * amp)
+
+
+def percentiles(x, pcts) -> np.ndarray:
+    """``np.percentile(x, pcts, axis=0)`` (method 'linear') of finite ``x`` (m, c), the same
+    numbers from one sort: numpy selects each percentile's neighbours by partition, several
+    times slower than sorting a few thousand rows. (len(pcts), c)."""
+    m = x.shape[0]
+    s = np.sort(x, axis=0)
+    qs = np.asarray(pcts, dtype=float) / 100.0
+    vi = (m - 1) * qs                               # (numpy's virtual index for 'linear')
+    fl = np.floor(vi)
+    top = vi >= m - 1
+    i = np.where(top, m - 1, fl).astype(np.intp)
+    j = np.where(top, m - 1, fl + 1).astype(np.intp)
+    g = (vi - fl)[:, None]
+    a, b = s[i], s[j]
+    d = b - a                                       # (numpy's _lerp, its g >= 0.5 branch too)
+    return np.where(g >= 0.5, b - d * (1.0 - g), a + d * g)
+
+
+def median5(a, b, c, d, e):
+    """Elementwise median of five arrays by a selection network (exact; what ``np.median``
+    of them stacked gives, without its partition over a new axis)."""
+    lo = np.maximum(np.minimum(a, b), np.minimum(d, e))    # (the min of the mins and the max
+    hi = np.minimum(np.maximum(a, b), np.maximum(d, e))    # of the maxes are not the median)
+    return np.maximum(np.minimum(lo, c), np.minimum(np.maximum(lo, c), hi))
 
 
 def _upward_crossings(t, x, hyst):
