@@ -128,6 +128,9 @@ class HarmonicTracker:
         self.harmonics: np.ndarray | None = None
         self._nh = np.arange(self.n_harmonics + 1, dtype=float)
         self._inh = 1j * self._nh
+        # e^{i n phi} at the phases the LESP amplitude (cycle peak of |LESP|) is sampled at
+        self._phases = np.exp(1j * np.outer(self._nh, np.linspace(
+            0, 2 * math.pi, LESP_AMPLITUDE_PHASES, endpoint=False)))
         # [outputs; q; dq/dt] = M [Re e_n, Im e_n]_n with e_n = e^{i n omega (t - t_ref)}: the
         # harmonics' real and (negated) imaginary parts interleaved, set at each refit
         self._M: np.ndarray | None = None
@@ -199,7 +202,8 @@ class HarmonicTracker:
         n = self._n
         t = self._t[:n]
         q = self._q[:n]
-        x, tc = dominant_crossings(t[use], q[use])
+        every = bool(use.all())                      # (then no copies of the buffer)
+        x, tc = dominant_crossings(t if every else t[use], q if every else q[use])
         if x is None:
             self._status = int(Status.WARMING_UP)   # no motion: nothing periodic to lock on
             return
@@ -278,9 +282,7 @@ class HarmonicTracker:
             Q[over] = 0
         H = stack_outputs(self.table.evaluate(ks))          # (n_out, 3, N+1)
         self._Z = Z = np.einsum("omn,nm->on", H, Q)         # output amplitude per harmonic
-        phase = np.exp(1j * np.outer(self._nh, np.linspace(0, 2 * math.pi, LESP_AMPLITUDE_PHASES,
-                                                           endpoint=False)))
-        self.lesp_amplitude = np.abs((Z[2 + 2 * self.n_st:] @ phase).real).max(axis=1)
+        self.lesp_amplitude = np.abs((Z[2 + 2 * self.n_st:] @ self._phases).real).max(axis=1)
         self.harmonics = Q.T.copy()
         self._QD = np.concatenate([self.harmonics, self.harmonics * (1j * omega * self._nh)])
         ZQ = np.concatenate([Z, self._QD])
@@ -345,7 +347,7 @@ class HarmonicTracker:
         else:
             thr = np.maximum(HAMPEL_FLOOR * amp, floor)
         for edge, ref in ((slice(n - 2, n), q[n - 5:]), (slice(0, 2), q[:5])):
-            use[edge] = ~(np.abs(q[edge] - np.median(ref, axis=0)) > thr).any(axis=1)
+            use[edge] = ~(np.abs(q[edge] - median5(*ref)) > thr).any(axis=1)
         self._screened = n - 2
         nb = int(interior.sum())
         if nb == 0:
@@ -450,15 +452,16 @@ def harmonic_fit(tau, q, omega, N, iters=GAUSS_NEWTON_STEPS_COLD):
 
     def design(omega):                 # columns cos(n w t), n = 0..N, then -sin(n w t), n >= 1
         wt = np.outer(tau, n * omega)
-        return wt, np.concatenate([np.cos(wt), -np.sin(wt[:, 1:])], axis=1)
+        cw, sw = np.cos(wt), np.sin(wt)
+        return cw, sw, np.concatenate([cw, -sw[:, 1:]], axis=1)
 
     for _ in range(iters + 1):
-        wt, A = design(omega)
+        cw, sw, A = design(omega)
         c, *_ = np.linalg.lstsq(A, q, rcond=None)
         a, b = c[:N + 1], np.concatenate([np.zeros((1, q.shape[1])), c[N + 1:]])
         # d/domega of sum a cos(n w t) - b sin(n w t) = -t n (a sin + b cos)
         J = (-tau[:, None, None] * n[None, :, None]
-             * (a[None] * np.sin(wt)[..., None] + b[None] * np.cos(wt)[..., None])).sum(axis=1)
+             * (a[None] * sw[..., None] + b[None] * cw[..., None])).sum(axis=1)
         r = q - A @ c
         num = float(np.sum(J * r))
         den = float(np.sum(J * J))
@@ -468,7 +471,7 @@ def harmonic_fit(tau, q, omega, N, iters=GAUSS_NEWTON_STEPS_COLD):
         omega += step
         if abs(step) < 1e-10 * omega:
             break
-    _, A = design(omega)
+    _, _, A = design(omega)
     c, *_ = np.linalg.lstsq(A, q, rcond=None)
     r = q - A @ c
     scale = np.sqrt(np.mean((q - q.mean(axis=0)) ** 2))
