@@ -263,3 +263,18 @@ def test_rerunlog_series_and_entities_are_consistent():
     assert not rr.due(0.0)
     rr.log_loads([b"ignored when off"])
     rr.close()
+
+
+def test_line_strips_built_as_arrow_are_reruns_own(tmp_path):
+    """The spanwise strips handed to Rerun as one Arrow array are what Rerun makes of the same
+    (k, n, 2) points itself (the type it checks before taking an array as is, every value)."""
+    import rerun as rr
+    log = RerunLog("save", path=str(tmp_path / "x.rrd"))
+    try:
+        for k, n in ((1, 2), (5, 32), (64, 7)):
+            pts = np.random.default_rng(k).standard_normal((k, n, 2))
+            ours = log._strips(pts)
+            theirs = rr.components.LineStrip2DBatch(pts).as_arrow_array()
+            assert ours.type == theirs.type and ours.equals(theirs), (k, n)
+    finally:
+        log.close()

@@ -310,8 +310,10 @@ class RerunLog:
         self._last_snapshot = -(2 ** 62)                  # ns
         if mode == "off":
             return
+        import pyarrow as pa
         import rerun as rr
-        self._rr = rr
+        self._rr, self._pa = rr, pa
+        self._strip_type = rr.components.LineStrip2DBatch([]).as_arrow_array().type
         self.rec = rr.RecordingStream(application_id, recording_id=uuid.uuid4())
         bp = blueprint()
         if mode == "save":
@@ -531,11 +533,22 @@ class RerunLog:
             self._grid(q, full, t[0])
             ys[q] = (-_H / full) * span[:, j]
             rec.send_columns(q, indexes=tc, columns=rr.LineStrips2D.columns(
-                strips=np.stack([x, ys[q]], axis=-1)))
+                strips=self._strips(np.stack([x, ys[q]], axis=-1))))
         pts = np.stack([x[flags], ys["spanwise/lesp"][flags]], axis=-1)
         rec.send_columns("spanwise/lesp/lev", indexes=tc,
                          columns=rr.Points2D.columns(positions=pts).partition(
                              flags.sum(axis=1)))
+
+    def _strips(self, points: np.ndarray):
+        """k line strips of n points each, (k, n, 2), as the Arrow array of Rerun's LineStrip2D
+        batch: Rerun takes it as is, where from numpy it walks the strips in Python (a third
+        of the .rrd's cost a sample)."""
+        pa = self._pa
+        k, n = points.shape[0], points.shape[1]
+        xy = pa.array(np.ascontiguousarray(points, dtype=np.float32).reshape(-1))
+        inner = pa.FixedSizeListArray.from_arrays(xy, type=self._strip_type.value_type)
+        offsets = pa.array(np.arange(0, (k + 1) * n, n, dtype=np.int32))
+        return pa.ListArray.from_arrays(offsets, inner, type=self._strip_type)
 
     def _scale(self, q: str, peak: float) -> float:
         full = self._full[q]
