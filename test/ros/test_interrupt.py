@@ -234,3 +234,43 @@ def test_context_shut_down_under_the_callbacks_ends_them_quietly(tmp_path):
     assert topics.count("/diagnostics") == 1, topics
     assert topics.count("/cut/loads_node/kinematics") == 1, topics
     assert topics.count("/cut/loads_node/loads") == 1, topics
+
+
+@pytest.mark.timeout(120)
+def test_stopped_while_building_the_started_outputs_are_finalized(tmp_path, monkeypatch):
+    """SIGTERM shuts the context down while the node may still be building (spin_node then
+    exits quietly without a node to destroy): the output process it had started must still
+    finalize its bag and .rrd. A real node in this process whose context is shut down while it
+    routes its topics to the outputs (what a SIGTERM from rclpy's signal thread does)."""
+    import rclpy
+
+    from ullt_ros.formats.bag_reader import read_bag
+    from ullt_ros.ros import loads_node as LN
+    from ullt_ros.ros.testing import rerun_cli
+
+    route = LN.LoadsNode._route
+    seen = []
+
+    def route_then_stop(self, *args):
+        seen.append(args[0])
+        if len(seen) == 2:                       # the outputs are open, the build goes on
+            self.context.shutdown()
+        return route(self, *args)
+
+    monkeypatch.setattr(LN.LoadsNode, "_route", route_then_stop)
+    bag, rrd = tmp_path / "b", tmp_path / "r.rrd"
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, args=["--ros-args", "-p", "record:=true", "-p", f"record_path:={bag}",
+                                  "-p", "rerun_mode:=save", "-p", f"rerun_path:={rrd}"])
+    try:
+        with pytest.raises(Exception) as failed:
+            LN.LoadsNode(context=ctx)
+        # (one of the kinds spin_node takes for a stop while building: no traceback then)
+        assert isinstance(failed.value, RuntimeError), repr(failed.value)
+    finally:
+        rclpy.try_shutdown(context=ctx)
+    assert len(seen) >= 2 and not ctx.ok()
+    assert (bag / "metadata.yaml").is_file(), "the bag was not finalized"
+    contents = read_bag(bag)
+    assert not contents.problems, contents.problems
+    assert rerun_cli("rrd", "verify", "--check-footers", "false", rrd).returncode == 0

@@ -122,9 +122,13 @@ class LoadsNode(Node):
         self.model.rebuild(self._values, blocking=True)
         if self.model.current() is None:           # refused: no bag or .rrd is started
             raise RuntimeError(self.model.error or "model build failed")
-        self._open_outputs()
-        if self._model_msg is not None:            # the latched model published meanwhile
-            self._record("model", self._model_msg)
+        try:
+            self._open_outputs()
+            if self._model_msg is not None:        # the latched model published meanwhile
+                self._record("model", self._model_msg)
+        except BaseException:       # stopped (SIGTERM shuts the context down under the build)
+            self._close_outputs()   # or failed while they opened: the files are finalized
+            raise
         v = self._values
         self.get_logger().info(
             f"ready: {v['planform']} wing, span {v['span']:g} m, chord {v['chord']:g} m, "
@@ -337,6 +341,11 @@ class LoadsNode(Node):
     def destroy_node(self):
         """Finalize the bag and the Rerun stream (the output process), then destroy the
         node."""
+        self._close_outputs()
+        return super().destroy_node()
+
+    def _close_outputs(self) -> None:
+        """Finalize the bag and the Rerun stream and stop the output process (if started)."""
         out, self.outputs, self._routes = getattr(self, "outputs", None), None, {}
         if out is not None:
             st = out.close()
@@ -353,7 +362,6 @@ class LoadsNode(Node):
             for problem in (st.bag_error, st.rerun_error, st.error):
                 if problem:
                     print(f"[loads_node] outputs: {problem}", file=sys.stderr, flush=True)
-        return super().destroy_node()
 
     # -- parameters and model ----------------------------------------------------------------
     def _apply_parameters(self, changes) -> None:
