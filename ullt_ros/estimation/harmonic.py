@@ -136,6 +136,7 @@ class HarmonicTracker:
         self._M: np.ndarray | None = None
         self.fitted: tuple[tuple, tuple] = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
         self.outliers = 0                   # samples dropped as outliers since the reset
+        self._screen_amp: np.ndarray | None = None   # the last screen's amplitude of the buffer
 
     def step(self, t: float, q, U: float) -> tuple[np.ndarray | None, int, float]:
         self._push(t, q, U)
@@ -202,8 +203,9 @@ class HarmonicTracker:
         n = self._n
         t = self._t[:n]
         q = self._q[:n]
-        every = bool(use.all())                      # (then no copies of the buffer)
-        x, tc = dominant_crossings(t if every else t[use], q if every else q[use])
+        every = bool(use.all())                      # (then no copies of the buffer, and
+        x, tc = dominant_crossings(t if every else t[use], q if every else q[use],  # the
+                                   self._screen_amp if every else None)   # screen's amplitude)
         if x is None:
             self._status = int(Status.WARMING_UP)   # no motion: nothing periodic to lock on
             return
@@ -332,6 +334,7 @@ class HarmonicTracker:
         n = self._n
         q = self._q[:n]
         use = np.ones(n, dtype=bool)
+        self._screen_amp = None
         if n < 5:
             return use
         amp = self._amplitude(q)
@@ -350,9 +353,8 @@ class HarmonicTracker:
             use[edge] = ~(np.abs(q[edge] - median5(*ref)) > thr).any(axis=1)
         self._screened = n - 2
         nb = int(interior.sum())
-        if nb == 0:
-            return use
-        if nb > MAX_OUTLIER_FRACTION * n:            # not spikes: keep them all
+        if nb == 0 or nb > MAX_OUTLIER_FRACTION * n:     # none, or not spikes: keep them all
+            self._screen_amp = amp                   # (the buffer's, unchanged)
             return use
         self.outliers += nb
         keep = ~interior
@@ -382,15 +384,16 @@ class HarmonicTracker:
         self._n = m
 
 
-def dominant_crossings(t, q):
+def dominant_crossings(t, q, amps=None):
     """The dominant kinematic channel of samples q (n, 3) (heave per h0*, angles in rad; the
     largest robust amplitude, ``AMPLITUDE_PERCENTILES``), as its deviation from the mean, and
     its upward zero crossings (hysteresis ``CROSSING_HYSTERESIS`` of that robust amplitude);
-    (None, empty) if nothing moves."""
+    (None, empty) if nothing moves. ``amps``: the robust amplitudes of q, if known."""
     if q.shape[0] == 0:
         return None, np.empty(0)
-    lo, hi = percentiles(q, AMPLITUDE_PERCENTILES)
-    amps = 0.5 * (hi - lo)
+    if amps is None:
+        lo, hi = percentiles(q, AMPLITUDE_PERCENTILES)
+        amps = 0.5 * (hi - lo)
     ch = int(np.argmax(amps))
     amp = float(amps[ch])
     if not amp > 0:
