@@ -130,7 +130,42 @@ def main():
             print(f"{name:<40} {spc:>5} {us:10.2f} {us / base:11.2f} {1e6 / us:14.0f} "
                   f"{'<=' + format(TARGET_US, 'g'):>5} {ok}")
         print()
+    worst_case(wing)
     recovery_table(cfg_h, cfg_s, table, model)
+
+
+# -- the worst sample: the harmonic mode's refits ----------------------------------------------
+def worst_case(wing, rates=(1000.0, 2000.0), seconds=20.0):
+    """Per-sample time distribution of the harmonic mode (the default) at the node bench's
+    case (heave h0* 0.5 at k 0.4, U = 1 m/s: 785 samples a cycle at 1 kHz), each sample timed
+    alone after 10 s of warm-up: the median is the sample path, the top the window refit that
+    every refit interval's sample pays (what holds up the samples behind it in a node)."""
+    print(f"harmonic mode, each sample timed alone ({seconds:g} s of samples after 10 s; U 1 m/s, "
+          f"heave h0* 0.5, k 0.4)")
+    print(f"{'rate [Hz]':>10} {'spc':>6} {'p50 us':>8} {'p99 us':>8} {'p99.9 us':>9} "
+          f"{'max us':>8} {'samples over 300 us':>20}")
+    u, k = 1.0, 0.4
+    w = 2 * k * u / CHORD
+    for rate in rates:
+        est = LoadEstimator(EstimatorConfig(wing, speed=u, n_stations=N_ST, mode="harmonic"))
+        n_warm, n = int(10 * rate), int(seconds * rate)
+        upd = est.update
+        for i in range(n_warm):
+            upd(i / rate, 0.05 * math.cos(w * i / rate))
+        dt = np.empty(n)
+        clock = time.perf_counter_ns
+        for j in range(n):
+            i = n_warm + j
+            t = i / rate
+            h = 0.05 * math.cos(w * t)
+            c0 = clock()
+            upd(t, h)
+            dt[j] = clock() - c0
+        dt *= 1e-3
+        p50, p99, p999 = np.percentile(dt, (50, 99, 99.9))
+        print(f"{rate:10.0f} {2 * math.pi / w * rate:6.0f} {p50:8.1f} {p99:8.1f} {p999:9.1f} "
+              f"{dt.max():8.1f} {int((dt > 300).sum()):>20d}")
+    print()
 
 
 # -- recovery after faults -------------------------------------------------------------------
