@@ -3,7 +3,7 @@
 Python's full collections (started by the interpreter itself, every few tens of seconds at kHz
 input) visit every tracked object and hold the interpreter meanwhile: over the ~65,000 objects
 of a built loads_node they took 20-40 ms, a stall of 40-80 samples at 2 kHz. spin_node freezes
-the heap once the node is built (``spin.freeze_heap``), so that they visit only what was made
+the heap once the node is built (``allocator.freeze``), so that they visit only what was made
 since.
 """
 from __future__ import annotations

@@ -11,14 +11,23 @@ Python objects (tracemalloc); with ``tune()`` and a ``trim()`` every second: +0.
 trim threshold; ``trim()``: return free heap pages to the system (``malloc_trim``; about a
 millisecond: call it off the critical path). Both do nothing where glibc is not the C
 library (macOS, musl).
+
+``freeze()``, Python's own heap: Python's full garbage collections (started by the
+interpreter every few tens of seconds under a steady stream of samples) visit every tracked
+object and hold the interpreter meanwhile: 20-40 ms over the ~65,000 objects of a built
+loads_node. ``freeze()`` moves what is alive once a process is set up out of their reach
+(``gc.freeze``): they then visit only what was made since (0.2-0.3 ms there). A frozen object
+is still freed by reference counting, never by the collector: what is frozen must not be
+garbage in a reference cycle later.
 """
 from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import gc
 import sys
 
-__all__ = ["MMAP_THRESHOLD", "TRIM_THRESHOLD", "tune", "trim"]
+__all__ = ["MMAP_THRESHOLD", "TRIM_THRESHOLD", "tune", "trim", "freeze"]
 
 MMAP_THRESHOLD = 256 * 1024      # bytes: larger blocks are mmap()ed, unmapped on free
 TRIM_THRESHOLD = 1024 * 1024     # bytes of free heap top before free() gives it back
@@ -50,3 +59,9 @@ def trim() -> None:
     """Give free heap memory back to the system (glibc ``malloc_trim(0)``)."""
     if _LIBC is not None:
         _LIBC.malloc_trim(0)
+
+
+def freeze() -> None:
+    """One full collection, then every object alive out of the collector's reach."""
+    gc.collect()
+    gc.freeze()

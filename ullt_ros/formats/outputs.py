@@ -412,6 +412,7 @@ def serve(mem_fd: int, commit_fd: int, config: dict) -> int:
     ring = Ring(mem_fd, int(config["capacity"]))
     os.close(mem_fd)
     server = _Server(ring, config)
+    allocator.freeze()                    # (set up: Python's full collections stay short)
     server.status(ready=True)
     head, pending, eof, running = 0, b"", False, True
     while running and not term and not eof:

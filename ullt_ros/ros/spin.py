@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import functools
-import gc
 import os
 import signal
 import sys
@@ -85,20 +84,11 @@ def quiet_at_shutdown(node, fn):
     return callback
 
 
-def freeze_heap() -> None:
-    """Move every object alive now (modules, the node, its model) out of the garbage
-    collector's reach (``gc.freeze``), after one full collection. A full collection then visits
-    only what was made since, ~0.2 ms, where it took 20-40 ms over the ~65,000 objects of a
-    built loads_node; Python starts one by itself every few tens of seconds at kHz input, and it
-    holds up every callback meanwhile (80 samples at 2 kHz)."""
-    gc.collect()
-    gc.freeze()
-
-
 def spin_node(factory, args=None) -> None:
     """Create the node with ``factory()`` and spin it until shutdown (SIGINT/SIGTERM) or until
     its ``done`` attribute becomes true; ``destroy_node`` always runs (it finalizes files).
-    The allocator is tuned first (``allocator.tune``: flat resident memory over hours)."""
+    The allocator is tuned first (``allocator.tune``: flat resident memory over hours) and the
+    heap frozen once the node is built (``allocator.freeze``: short full collections)."""
     allocator.tune()
     ctrl_c = _CtrlC()
     ctrl_c.install()
@@ -118,7 +108,7 @@ def spin_node(factory, args=None) -> None:
             raise SystemExit(2) from None
         executor = make_executor()
         executor.add_node(node)
-        freeze_heap()
+        allocator.freeze()                     # (the built node: no full-collection stalls)
         # spin_once in a loop: it returns on shutdown for every executor type
         while rclpy.ok() and not getattr(node, "done", False) and not ctrl_c.requested:
             try:
