@@ -153,7 +153,8 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
             estimate = est.push(sample)
             if clock is not None:
                 c2 = clock()
-            out = pipe.serialize(estimate, sample)           # (= pipe.process(sample))
+            # (= pipe.process(sample)); no output: no message to make
+            loads = pipe.serialize(estimate, sample).loads if outputs is not None else b""
             if clock is not None:
                 c3 = clock()
         except RejectedSample as exc:
@@ -162,7 +163,7 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
         except Exception:                         # undecodable bytes: count, go on
             rejected["undecodable"] = rejected.get("undecodable", 0) + 1
             continue
-        e = out.estimate
+        e = estimate
         if e.status & _IMPLAUSIBLE:
             for channel in est.rates_drifting:
                 drifting[channel] = drifting.get(channel, 0) + 1
@@ -180,7 +181,7 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
             if j == 0:                            # the model first
                 outputs.write(model_id, model_bytes(est.info, rec.log_time_ns,
                                                     values["frame_id"]), rec.log_time_ns, flags)
-            outputs.write(loads_id, out.loads, rec.log_time_ns, flags)
+            outputs.write(loads_id, loads, rec.log_time_ns, flags)
         if clock is not None:
             ns["decode"] += c1 - c0
             ns["estimate"] += c2 - c1
