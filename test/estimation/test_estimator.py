@@ -671,3 +671,37 @@ def test_median5_is_the_median_of_five():
     assert np.array_equal(median5(*v.T), np.median(v, axis=1))
     x = np.random.default_rng(4).standard_normal((5, 1000, 3))
     assert np.array_equal(median5(*x), np.median(x, axis=0))
+
+
+def test_refit_crossings_with_the_screens_amplitude_are_the_recomputed_ones(monkeypatch):
+    """The refit hands the crossings the Hampel screen's robust amplitude of the buffer when
+    the screen changed nothing: at every refit of a stream with glitches (some screens drop
+    samples, most do not), it is the amplitude of the samples the crossings get, and so are
+    the crossings those computed afresh."""
+    from ullt_ros.estimation import harmonic as H
+    calls = {"reused": 0, "fresh": 0}
+    original = H.dominant_crossings
+
+    def checked(t, q, amps=None):
+        got = original(t, q, amps)
+        if amps is None:
+            calls["fresh"] += 1
+            return got
+        calls["reused"] += 1
+        lo, hi = H.percentiles(q, H.AMPLITUDE_PERCENTILES)     # the amplitude of these q
+        assert np.array_equal(amps, 0.5 * (hi - lo))
+        again = original(t, q)
+        assert np.array_equal(got[0], again[0]) and np.array_equal(got[1], again[1])
+        return got
+
+    monkeypatch.setattr(H, "dominant_crossings", checked)
+    est = LoadEstimator(EstimatorConfig(Wing.rectangular(3.0, 0.1), speed=1.0, n_stations=8))
+    w = 8.0
+    for i in range(12000):
+        t = i * 1e-3
+        h = 0.005 * math.cos(w * t) + (0.003 if i % 997 == 500 else 0.0)   # glitches
+        try:
+            est.update(t, heave=h)
+        except RejectedSample:
+            pass
+    assert calls["reused"] > 10 and calls["fresh"] > 0, calls

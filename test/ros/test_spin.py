@@ -57,10 +57,12 @@ def test_spin_node_takes_the_built_node_out_of_full_collections():
 def test_a_replaced_model_is_freed_without_the_collector(mode):
     """A frozen object is never freed by the collector, only by reference counting: the
     estimator the node is built with (frozen by spin_node) must hold no reference cycle, or a
-    model rebuild (a parameter change) would leak it. It and its pipeline, after samples, go
-    when their last reference does."""
+    model rebuild (a parameter change) would leak it. A locked estimator and its pipeline, as
+    the node builds them, after samples: none of the objects they reach is cyclic garbage once
+    they are dropped, and they are gone when the holder rebuilds."""
     import gc
     import math
+    import types
     import weakref
 
     from ullt_ros.estimation.sample import Sample
@@ -68,20 +70,37 @@ def test_a_replaced_model_is_freed_without_the_collector(mode):
     from ullt_ros.ros import params as P
     from ullt_ros.ros.model import ModelHolder
 
+    values = dict(P.defaults(), estimator_mode=mode, default_speed=1.0)
     holder = ModelHolder(lambda est, error: None)
-    holder.rebuild(dict(P.defaults(), estimator_mode=mode), blocking=True)
+    holder.rebuild(values, blocking=True)
     est = holder.current()
-    pipe = LoadsPipeline(est)
-    for i in range(2000):
-        pipe.process(Sample(10**18 + i * 10**6, 0.005 * math.cos(0.8e-3 * i), 0.0, 0.0, 0.1,
+    pipe = LoadsPipeline(est, values["frame_id"], P.wrench_frame(values))    # (as the node)
+    for i in range(4000):                        # 785 samples a cycle: locked, refitted
+        pipe.process(Sample(10**18 + i * 10**6, 0.005 * math.cos(8e-3 * i), 0.0, 0.0, 1.0,
                             (math.nan,) * 3, (math.nan,) * 3, math.nan, "wing"))
+    assert est.locked
+    skip = (types.ModuleType, types.FunctionType, type)
+    reached: dict = {}                           # the model's own tracked objects
+    stack = [est, pipe]
+    while stack:
+        o = stack.pop()
+        if id(o) not in reached and gc.is_tracked(o) and not isinstance(o, skip):
+            reached[id(o)] = type(o).__name__
+            stack.extend(gc.get_referents(o))
     refs = [weakref.ref(x) for x in (est, pipe, est.table)]
     enabled = gc.isenabled()
+    gc.collect()
     gc.disable()
     try:
-        del est, pipe
-        holder.rebuild(dict(P.defaults(), estimator_mode=mode, n_stations=16), blocking=True)
+        del est, pipe, o, stack
+        holder.rebuild(dict(values, n_stations=16), blocking=True)
         assert [r() is None for r in refs] == [True, True, True]
+        gc.set_debug(gc.DEBUG_SAVEALL)
+        gc.collect()
+        cyclic = [type(g).__name__ for g in gc.garbage if id(g) in reached]
+        assert not cyclic, cyclic
     finally:
+        gc.set_debug(0)
+        gc.garbage.clear()
         if enabled:
             gc.enable()

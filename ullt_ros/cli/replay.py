@@ -89,7 +89,7 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
     ``STAGES`` over the samples used, and ``samples``: decode includes the time window and
     source checks; results is storing the estimate in the result arrays; hand_off includes the
     model message and, lossless, any wait for the output process (its start-up once its ring
-    is full, then its pace)."""
+    is full, then its pace). Without outputs no message is made (serialize is then ~0)."""
 
     t_build = time.perf_counter()
     est = LoadEstimator(P.estimator_config(values))

@@ -18,7 +18,8 @@ object and hold the interpreter meanwhile: 20-40 ms over the ~65,000 objects of 
 loads_node. ``freeze()`` moves what is alive once a process is set up out of their reach
 (``gc.freeze``): they then visit only what was made since (0.2-0.3 ms there). A frozen object
 is still freed by reference counting, never by the collector: what is frozen must not be
-garbage in a reference cycle later.
+garbage in a reference cycle later. A model the node rebuilds after it (a parameter change) is
+not frozen; it adds a few dozen tracked objects to the collections (its arrays are untracked).
 """
 from __future__ import annotations
 

@@ -127,7 +127,11 @@ class LoadsNode(Node):
             if self._model_msg is not None:        # the latched model published meanwhile
                 self._record("model", self._model_msg)
         except BaseException:       # stopped (SIGTERM shuts the context down under the build)
-            self._close_outputs()   # or failed while they opened: the files are finalized
+            try:                    # or failed while they opened: the files are finalized
+                self._close_outputs()
+            except BaseException as exc:    # (the build's own error is the one raised)
+                print(f"[loads_node] outputs: not closed: {type(exc).__name__}: {exc}",
+                      file=sys.stderr, flush=True)
             raise
         v = self._values
         self.get_logger().info(
