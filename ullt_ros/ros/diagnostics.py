@@ -17,6 +17,7 @@ status describes the last window only, so it clears when the cause is gone:
 """
 from __future__ import annotations
 
+import math
 from collections import Counter
 from dataclasses import dataclass, field
 
@@ -124,11 +125,12 @@ def build_status(w: Window) -> tuple[int, str, dict[str, str]]:
     else:
         level, message = OK, "valid"
     lat = w.latencies_ms
+    p50, p99 = np.percentile(lat, (50, 99)) if lat.size else (math.nan, math.nan)
     kv = {
         "input_rate_hz": f"{received / max(w.seconds, 1e-9):.1f}",
         "valid_in_window": str(valid),
-        "latency_p50_ms": f"{np.percentile(lat, 50):.3f}" if lat.size else "nan",
-        "latency_p99_ms": f"{np.percentile(lat, 99):.3f}" if lat.size else "nan",
+        "latency_p50_ms": f"{p50:.3f}" if lat.size else "nan",
+        "latency_p99_ms": f"{p99:.3f}" if lat.size else "nan",
         "stamp_gaps": str(w.stamp_gaps),
         "estimator_mode": w.mode,
         "estimator_status": "none" if w.last_status is None else str(w.last_status),

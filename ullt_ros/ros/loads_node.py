@@ -531,7 +531,7 @@ class LoadsNode(Node):
         self.counts["model_builds"] = self.model.builds
         gaps = 0
         if len(self._stamps) > 8:
-            dt = np.diff(np.array(self._stamps, dtype=np.int64))
+            dt = np.diff(np.fromiter(self._stamps, np.int64, len(self._stamps)))
             gaps = int(np.sum(dt > 1.5 * np.median(dt)))
         drift = est.rates_drifting if est is not None else ()
         inputs = [self.topics["kinematics"]] + ([self.topics["joint_states"]]
@@ -542,7 +542,8 @@ class LoadsNode(Node):
             last_status=self._last_status, mode=self._values["estimator_mode"],
             locked=bool(est is not None and est.locked), k=self._last_k,
             build_error=self.model.error, rebuilding=self.model.rebuilding,
-            latencies_ms=np.array(self._latency) * 1e3, stamp_gaps=gaps,
+            latencies_ms=np.fromiter(self._latency, float, len(self._latency)) * 1e3,
+            stamp_gaps=gaps,
             publishers=self._publisher_counts(inputs),
             waiting_for_clock=self.get_clock().now().nanoseconds == 0,
             recording=self._bag_path,
