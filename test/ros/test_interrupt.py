@@ -242,33 +242,29 @@ def test_stopped_while_building_the_started_outputs_are_finalized(tmp_path, monk
     exits quietly without a node to destroy): the output process it had started must still
     finalize its bag and .rrd. A real node in this process whose context is shut down while it
     routes its topics to the outputs (what a SIGTERM from rclpy's signal thread does)."""
-    import rclpy
-
     from ullt_ros.formats.bag_reader import read_bag
     from ullt_ros.ros import loads_node as LN
     from ullt_ros.ros.testing import rerun_cli
 
     route = LN.LoadsNode._route
-    seen = []
+    seen, contexts = [], []
 
     def route_then_stop(self, *args):
         seen.append(args[0])
+        contexts.append(self.context)
         if len(seen) == 2:                       # the outputs are open, the build goes on
             self.context.shutdown()
         return route(self, *args)
 
     monkeypatch.setattr(LN.LoadsNode, "_route", route_then_stop)
     bag, rrd = tmp_path / "b", tmp_path / "r.rrd"
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, args=["--ros-args", "-p", "record:=true", "-p", f"record_path:={bag}",
-                                  "-p", "rerun_mode:=save", "-p", f"rerun_path:={rrd}"])
-    try:
-        with pytest.raises(Exception) as failed:
-            LN.LoadsNode(context=ctx)
-        # (one of the kinds spin_node takes for a stop while building: no traceback then)
-        assert isinstance(failed.value, RuntimeError), repr(failed.value)
-    finally:
-        rclpy.try_shutdown(context=ctx)
+    with pytest.raises(Exception) as failed:
+        with node_in_this_process("-p", "record:=true", "-p", f"record_path:={bag}",
+                                  "-p", "rerun_mode:=save", "-p", f"rerun_path:={rrd}"):
+            pass
+    # (one of the kinds spin_node takes for a stop while building: no traceback then)
+    assert isinstance(failed.value, RuntimeError), repr(failed.value)
+    ctx = contexts[0]
     assert len(seen) >= 2 and not ctx.ok()
     assert (bag / "metadata.yaml").is_file(), "the bag was not finalized"
     contents = read_bag(bag)

@@ -136,7 +136,6 @@ class HarmonicTracker:
         self._M: np.ndarray | None = None
         self.fitted: tuple[tuple, tuple] = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
         self.outliers = 0                   # samples dropped as outliers since the reset
-        self._screen_amp: np.ndarray | None = None   # the last screen's amplitude of the buffer
 
     def step(self, t: float, q, U: float) -> tuple[np.ndarray | None, int, float]:
         self._push(t, q, U)
@@ -199,13 +198,13 @@ class HarmonicTracker:
         if self._n < MIN_SAMPLES:
             self._status = int(Status.WARMING_UP)
             return
-        use = self._screen()                         # drops spikes; edge suspects excluded
+        use, amp = self._screen()                    # drops spikes; edge suspects excluded
         n = self._n
         t = self._t[:n]
         q = self._q[:n]
         every = bool(use.all())                      # (then no copies of the buffer, and
         x, tc = dominant_crossings(t if every else t[use], q if every else q[use],  # the
-                                   self._screen_amp if every else None)   # screen's amplitude)
+                                   amp if every else None)        # screen's amplitude of it)
         if x is None:
             self._status = int(Status.WARMING_UP)   # no motion: nothing periodic to lock on
             return
@@ -324,19 +323,19 @@ class HarmonicTracker:
             self.outliers += dropped.size
         return om, Q, rel, iw
 
-    def _screen(self) -> np.ndarray:
+    def _screen(self) -> tuple[np.ndarray, np.ndarray | None]:
         """Hampel screen of the samples added since the last screen: an interior sample
         farther from the median of its 5 neighbours than the thresholds (``HAMPEL_*``) is
         dropped; the last two, tested against the median of the last 5, are only excluded
         from this refit (the next screen sees them from both sides), and so are the first two
         of the buffer. Screened samples are not tested again (thinning spreads them).
-        Returns the mask of usable samples."""
+        Returns the mask of usable samples and the buffer's robust amplitude (None if the
+        screen dropped samples from it)."""
         n = self._n
         q = self._q[:n]
         use = np.ones(n, dtype=bool)
-        self._screen_amp = None
         if n < 5:
-            return use
+            return use, None
         amp = self._amplitude(q)
         floor = self._abs_floor()
         a = max(self._screened, 2)                   # interior samples a .. n - 3 are new
@@ -354,12 +353,11 @@ class HarmonicTracker:
         self._screened = n - 2
         nb = int(interior.sum())
         if nb == 0 or nb > MAX_OUTLIER_FRACTION * n:     # none, or not spikes: keep them all
-            self._screen_amp = amp                   # (the buffer's, unchanged)
-            return use
+            return use, amp                          # (the buffer is unchanged)
         self.outliers += nb
         keep = ~interior
         self._trim(keep)
-        return use[keep]
+        return use[keep], None
 
     def _abs_floor(self) -> np.ndarray:
         b = self.bounds

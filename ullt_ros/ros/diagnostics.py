@@ -129,8 +129,8 @@ def build_status(w: Window) -> tuple[int, str, dict[str, str]]:
     kv = {
         "input_rate_hz": f"{received / max(w.seconds, 1e-9):.1f}",
         "valid_in_window": str(valid),
-        "latency_p50_ms": f"{p50:.3f}" if lat.size else "nan",
-        "latency_p99_ms": f"{p99:.3f}" if lat.size else "nan",
+        "latency_p50_ms": f"{p50:.3f}",                # ("nan" without samples)
+        "latency_p99_ms": f"{p99:.3f}",
         "stamp_gaps": str(w.stamp_gaps),
         "estimator_mode": w.mode,
         "estimator_status": "none" if w.last_status is None else str(w.last_status),

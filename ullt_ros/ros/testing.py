@@ -385,13 +385,17 @@ KIN_FIELDS = ("freestream_speed", "heave", "pitch", "flap", "heave_rate", "pitch
 @contextlib.contextmanager
 def node_in_this_process(*ros_args):
     """A LoadsNode in this process, in its own rclpy context with ``ros_args``; destroyed (its
-    files finalized) and the context shut down on exit."""
+    files finalized) and the context shut down on exit, or when the node fails to build."""
     import rclpy
 
     from ullt_ros.ros.loads_node import LoadsNode
     ctx = rclpy.Context()
     rclpy.init(context=ctx, args=["--ros-args", *ros_args])
-    node = LoadsNode(context=ctx)
+    try:
+        node = LoadsNode(context=ctx)
+    except BaseException:                        # a node that does not build: no context left
+        rclpy.try_shutdown(context=ctx)
+        raise
     try:
         yield node
     finally:
