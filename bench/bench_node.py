@@ -215,6 +215,23 @@ class Bench:
             sim.stop()
         return cpu
 
+    def run_node(self, tag, p, rate, expected, out_pid) -> dict:
+        """One run of the sim into node ``p``: its probe figures, /diagnostics counts and
+        callback profile."""
+        d0 = node_counts(self.fresh_diag(p.name))
+        self.rec[p.name].take()
+        self.take_kin(p.name)
+        cpu = self.run_sim(tag, rate, f"/{p.name}/kinematics", (p.pid, *out_pid[p.name]))
+        rows_n, kin_n = self.rec[p.name].take(), self.take_kin(p.name)
+        d = self.fresh_diag(p.name)
+        d1 = node_counts(d)
+        return dict(node=window(rows_n, rate, expected=expected) + added(rows_n, kin_n),
+                    cpu=cpu, rx=d1[0] - d0[0], rec_drop=d1[1] - d0[1],
+                    rr_drop=d1[2] - d0[2], skipped=d1[3] - d0[3],
+                    profile={s: self.busy.get(p.name, {}).get(f"profile_{s}_us", "nan")
+                             for s in STAGES + ("latency",)},
+                    queue_kb=d.get("output_queue_kb", "-"))
+
     def close(self):
         for p in self.procs:
             p.stop(signal.SIGTERM, timeout=20)
@@ -289,6 +306,10 @@ def main():
                     help="the probe also reads each path's kinematics (best effort), for the "
                          "'adds' columns: what the path itself adds to the latency. It loads "
                          "the probe and the sim, and so shifts the ratios")
+    ap.add_argument("--bound", action="store_true",
+                    help="also run bench/bound_node.py, the node with its estimate and encoding "
+                         "replaced by a re-stamped cached answer, after the node in every run: "
+                         "the floor a faster estimator can reach, in the same run")
     ap.add_argument("--repeat", type=int, default=3,
                     help="runs of every row (relay and node alternately); the verdict "
                          "compares each path's best run")
@@ -311,35 +332,41 @@ def main():
         if args.observe_input:
             b.kin["relay"] = Stamps(b.probe, WingKinematics, "/relay/kinematics",
                                     reliable=False)
-        nodes = {}
-        for outputs in sorted({o for _, o in rows}):
-            name = "node_out" if outputs else "node_plain"
+        nodes, bounds = {}, {}
+        variants = [(o, False) for o in sorted({o for _, o in rows})]
+        if args.bound:
+            variants += [(o, True) for o, _ in variants]
+        for outputs, bound in variants:
+            name = ("bound" if bound else "node") + ("_out" if outputs else "_plain")
             extra = ["-p", "default_speed:=1.0", "-p", f"estimator_mode:={args.mode}",
                      "-p", "profile:=true", "-p", "diagnostics_period:=1.0"]
             if outputs:
-                extra += ["-p", "record:=true", "-p", f"record_path:={b.log_dir / 'bag'}",
+                extra += ["-p", "record:=true", "-p", f"record_path:={b.log_dir / name}",
                           "-p", "rerun_mode:=save",
-                          "-p", f"rerun_path:={b.log_dir / 'node.rrd'}"]
-            nodes[outputs] = H.start_loads_node(name, b.env, b.log_dir, *extra,
-                                                depth=args.depth)
-            b.procs.append(nodes[outputs])
+                          "-p", f"rerun_path:={b.log_dir / name}.rrd"]
+            prog = [sys.executable, str(Path(__file__).with_name("bound_node.py"))] \
+                if bound else None
+            (bounds if bound else nodes)[outputs] = p = H.start_loads_node(
+                name, b.env, b.log_dir, *extra, depth=args.depth, program=prog)
+            b.procs.append(p)
             b.rec[name] = Stamps(b.probe, WingLoads, f"/{name}/loads")
             if args.observe_input:
                 b.kin[name] = Stamps(b.probe, WingKinematics, f"/{name}/kinematics",
                                      reliable=False)
-        for p in nodes.values():
+        every = [*nodes.values(), *bounds.values()]
+        for p in every:
             if not p.wait_log("ready:", 60):
                 raise SystemExit(f"{p.name} did not start:\n{p.log()[-2000:]}")
         if not b.spin_until(lambda: b.probe.count_publishers("/relay/header") > 0
                             and all(b.probe.count_publishers(f"/{p.name}/loads") > 0
-                                    for p in nodes.values()), 30):
+                                    for p in every), 30):
             raise SystemExit("the relay or the nodes were not discovered")
         b.spin_for(1.0)
         out_pid = {}
-        for outputs, p in nodes.items():
+        for p in every:
             kids = psutil.Process(p.pid).children()
-            out_pid[outputs] = [k.pid for k in kids
-                                if "ullt_ros.formats.outputs" in " ".join(k.cmdline())]
+            out_pid[p.name] = [k.pid for k in kids
+                               if "ullt_ros.formats.outputs" in " ".join(k.cmdline())]
         loads = [("idle", None)] if args.no_hog else [("idle", None), ("hog", True)]
         for state, hog in loads:
             hog_proc = None
@@ -356,29 +383,22 @@ def main():
                     b.run_sim(f"relay_{tag}", rate, "/relay/kinematics", (relay.pid,))
                     rows_r, kin_r = b.rec["relay"].take(), b.take_kin("relay")
                     relay_fig = window(rows_r, rate, expected=expected) + added(rows_r, kin_r)
-                    p = nodes[outputs]
-                    d0 = node_counts(b.fresh_diag(p.name))
-                    b.rec[p.name].take()
-                    b.take_kin(p.name)
-                    cpu = b.run_sim(f"node_{tag}", rate, f"/{p.name}/kinematics",
-                                    (p.pid, *out_pid[outputs]))
-                    rows_n, kin_n = b.rec[p.name].take(), b.take_kin(p.name)
-                    node_fig = window(rows_n, rate, expected=expected) + added(rows_n, kin_n)
-                    d = b.fresh_diag(p.name)
-                    d1 = node_counts(d)
-                    results.append(dict(state=state, rate=rate, outputs=outputs, rep=rep,
-                                        relay=relay_fig, node=node_fig, cpu=cpu,
-                                        rx=d1[0] - d0[0], rec_drop=d1[1] - d0[1],
-                                        rr_drop=d1[2] - d0[2], skipped=d1[3] - d0[3],
-                                        profile={s: b.busy.get(p.name, {}).get(
-                                            f"profile_{s}_us", "nan")
-                                            for s in STAGES + ("latency",)},
-                                        queue_kb=d.get("output_queue_kb", "-")))
+                    res = dict(state=state, rate=rate, outputs=outputs, rep=rep,
+                               relay=relay_fig)
+                    res.update(b.run_node(f"node_{tag}", nodes[outputs], rate, expected,
+                                          out_pid))
+                    if outputs in bounds:
+                        res["bound"] = b.run_node(f"bound_{tag}", bounds[outputs], rate,
+                                                  expected, out_pid)
+                    results.append(res)
+                    node_fig = res["node"]
                     print(f"  {state[:4]} {rate:5.0f}/s outputs {'on ' if outputs else 'off'} "
                           f"run {rep + 1}: relay p99 {relay_fig[3]:.3f} ms (adds "
                           f"{_f(relay_fig[5], 0)}), node p99 {node_fig[3]:.3f} ms (adds "
-                          f"{_f(node_fig[5], 0)}), lost {node_fig[1] - node_fig[0]}",
-                          flush=True)
+                          f"{_f(node_fig[5], 0)}), lost {node_fig[1] - node_fig[0]}"
+                          + (f"; bound p99 {res['bound']['node'][3]:.3f} ms, lost "
+                             f"{res['bound']['node'][1] - res['bound']['node'][0]}"
+                             if "bound" in res else ""), flush=True)
             finally:
                 if hog_proc is not None:
                     hog_proc.kill()
@@ -473,9 +493,43 @@ def print_tables(results, args):
     print(f"  core share = callback total x rate (one executor thread); budget = the callback "
           f"that keeps it at {BUSY_SHARE:.0%} of a core, what meeting the targets needs (above "
           f"it, the input queue grows: loss with best effort, latency with reliable QoS)")
+    if any("bound" in r for r in results):
+        print_bound(results)
     split = in_process_profile()
     print("in-process split of the same sample path (this process, 3000 samples): "
           + ", ".join(f"{k} {v:.1f} us" for k, v in split.items()))
+
+
+def print_bound(results):
+    """The node against its floor (bound_node.py: the same node without its estimate and
+    encoding), each against the relay of the same run."""
+    print("\nthe node against its floor (--bound: the node with its estimate and encoding "
+          "replaced by a re-stamped cached answer, run right after it; p99 ratios to the same "
+          "run's relay; callback total us per sample)")
+    print(f"{'machine':10s} {'rate/s':>6s} {'outputs':>7s} {'run':>3s} | {'node lost':>9s} "
+          f"{'ratio':>7s} {'callback':>8s} | {'floor lost':>10s} {'ratio':>7s} "
+          f"{'callback':>8s} | {'estimate_encode node/floor':>26s}")
+    groups: dict = {}
+    for r in results:
+        if "bound" not in r:
+            continue
+        groups.setdefault((r["state"], r["rate"], r["outputs"]), []).append(r)
+        nd, bd, rl = r["node"], r["bound"]["node"], r["relay"]
+        pn, pb = r["profile"], r["bound"]["profile"]
+        print(f"{r['state'][:10]:10s} {r['rate']:6.0f} {'on' if r['outputs'] else 'off':>7s} "
+              f"{r['rep'] + 1:3d} | {nd[1] - nd[0]:9d} {_ratio(nd[3], rl[3]):6.2f}x "
+              f"{float(pn['latency']):8.1f} | {bd[1] - bd[0]:10d} {_ratio(bd[3], rl[3]):6.2f}x "
+              f"{float(pb['latency']):8.1f} | {float(pn['estimate_encode']):12.1f} / "
+              f"{float(pb['estimate_encode']):<11.1f}")
+    for (state, rate, outputs), rs in groups.items():
+        relay = _best(r["relay"][3] for r in rs)
+        node = _ratio(_best(r["node"][3] for r in rs), relay)
+        floor = _ratio(_best(r["bound"]["node"][3] for r in rs), relay)
+        lost = sum(r["bound"]["node"][1] - r["bound"]["node"][0] for r in rs)
+        print(f"  {state[:10]} {rate:.0f}/s outputs {'on' if outputs else 'off'}: best p99 "
+              f"ratio node {node:.2f}x, floor {floor:.2f}x (floor lost {lost}): "
+              + ("the floor meets the target" if lost == 0 and floor <= TARGET_RATIO
+                 else "even the floor misses the target: not the estimator alone"))
 
 
 def core_budget(callback_us: float, rate: float) -> tuple[float, float]:

@@ -174,8 +174,11 @@ def _kill_leftovers():
 
 
 def start_loads_node(name: str, env: dict, log_dir: Path, *extra: str, params_file=PAPER,
-                     reliable_input: bool = True, depth: int | None = None) -> RosProcess:
-    """loads_node renamed to ``name`` (topics /<name>/...), paper config by default."""
+                     reliable_input: bool = True, depth: int | None = None,
+                     program: list[str] | None = None) -> RosProcess:
+    """loads_node renamed to ``name`` (topics /<name>/...), paper config by default;
+    ``program``: the command instead of the ``loads_node`` console script (a bench's
+    variant of the node)."""
     args = []
     if params_file:
         args += ["--params-file", str(params_file)]
@@ -184,7 +187,8 @@ def start_loads_node(name: str, env: dict, log_dir: Path, *extra: str, params_fi
     if reliable_input:
         args += reliable(f"/{name}/kinematics", depth=depth)
     args += list(extra)
-    return RosProcess(name, [str(BIN / "loads_node"), "--ros-args", *args], env, log_dir)
+    cmd = program if program is not None else [str(BIN / "loads_node")]
+    return RosProcess(name, [*cmd, "--ros-args", *args], env, log_dir)
 
 
 def start_sim(name: str, env: dict, log_dir: Path, *extra: str,

@@ -1,0 +1,38 @@
+"""loads_node with its own work taken out, for ``bench_node.py --bound`` (not a product).
+
+The node is the real one (its decode, checks, counters, recording, Rerun frames, publish and
+executor) except that the estimate and its encoding are replaced, once the first valid answer
+exists, by that answer's WingLoads bytes re-stamped with each sample's stamp: what the node
+would cost with an estimator that costs nothing. Its p99 against the relay's is the floor that
+a faster estimator (compiled code) can reach, measured in the same run as the node itself.
+
+Run: bound_node.py --ros-args ... (the arguments of loads_node)
+"""
+from __future__ import annotations
+
+import struct
+
+from ullt_ros.estimation.sample import NS_PER_S
+from ullt_ros.pipeline import LoadsPipeline, Output
+from ullt_ros.ros import loads_node
+
+_STAMP = struct.Struct("<iI")          # CDR encapsulation, then std_msgs/Header's stamp
+_process = LoadsPipeline.process
+
+
+def _cached(self: LoadsPipeline, sample) -> Output:
+    first = self.__dict__.get("_bound_answer")
+    if first is None:
+        out = _process(self, sample)
+        if out.estimate.valid:
+            self.__dict__["_bound_answer"] = out
+        return out
+    buf = bytearray(first.loads)
+    _STAMP.pack_into(buf, 4, *divmod(sample.stamp_ns, NS_PER_S))
+    return Output(first.estimate, bytes(buf), first.wrench)
+
+
+LoadsPipeline.process = _cached           # type: ignore[method-assign]
+
+if __name__ == "__main__":
+    loads_node.main()
