@@ -62,6 +62,7 @@ STAGES = ("decode_other", "estimate_encode", "publish", "record_enqueue", "rerun
 
 RELAY = r"""
 import sys
+import time
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
@@ -72,11 +73,19 @@ name, depth = sys.argv[1], int(sys.argv[2])
 rclpy.init()
 node = rclpy.create_node(name)
 pub = node.create_publisher(Header, f"/{name}/header", 10)      # as loads_node's ~/loads
-n = 0
+n, busy, last = 0, 0, 0.0
+
 
 def relay(data):            # the WingKinematics CDR starts with its std_msgs/Header
+    global n, busy, last
+    t0 = time.perf_counter_ns()
     k = int.from_bytes(data[12:16], "little")
     pub.publish(data[:16 + k])
+    n += 1
+    busy += time.perf_counter_ns() - t0
+    last = time.monotonic()
+
+
 node.create_subscription(WingKinematics, f"/{name}/kinematics", relay,
                          QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE),
                          raw=True)
@@ -85,6 +94,9 @@ ex.add_node(node)
 try:
     while rclpy.ok():
         ex.spin_once(timeout_sec=0.1)
+        if n and time.monotonic() - last > 1.0:    # a run is over: its mean callback time
+            print(f"relay callback {busy / n / 1e3:.1f} us over {n}", flush=True)
+            n, busy = 0, 0
 except (KeyboardInterrupt, ExternalShutdownException):
     pass
 finally:
@@ -380,11 +392,12 @@ def main():
                     expected = int(round(args.seconds * rate))
                     b.rec["relay"].take()
                     b.take_kin("relay")
+                    at = relay.log_size()
                     b.run_sim(f"relay_{tag}", rate, "/relay/kinematics", (relay.pid,))
                     rows_r, kin_r = b.rec["relay"].take(), b.take_kin("relay")
                     relay_fig = window(rows_r, rate, expected=expected) + added(rows_r, kin_r)
                     res = dict(state=state, rate=rate, outputs=outputs, rep=rep,
-                               relay=relay_fig)
+                               relay=relay_fig, relay_us=relay_callback(relay, at))
                     res.update(b.run_node(f"node_{tag}", nodes[outputs], rate, expected,
                                           out_pid))
                     if outputs in bounds:
@@ -406,6 +419,18 @@ def main():
     finally:
         b.close()
     print_tables(results, args)
+
+
+def relay_callback(relay, offset: int, timeout: float = 5.0) -> float:
+    """The relay's mean callback time [us] of the run just over: the line it logs after 1 s
+    without input (nan if none comes)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for line in relay.log_since(offset).splitlines():
+            if line.startswith("relay callback "):
+                return float(line.split()[2])
+        time.sleep(0.1)
+    return math.nan
 
 
 def _best(values) -> float:
@@ -480,16 +505,17 @@ def print_tables(results, args):
           "last diagnostics window of the row)")
     print(f"{'machine':10s} {'rate/s':>6s} {'outputs':>7s} {'run':>3s} | " + " ".join(
         f"{s:>15s}" for s in STAGES) + f" {'callback total':>15s} {'core share':>10s} "
-        f"{'budget us':>9s}")
+        f"{'budget us':>9s} {'relay':>6s}")
     for r in results:
         pr = r["profile"]
         total = float(pr["latency"])
         share, budget = core_budget(total, r["rate"])
         print(f"{r['state'][:10]:10s} {r['rate']:6.0f} {'on' if r['outputs'] else 'off':>7s} "
               f"{r['rep'] + 1:3d} | " + " ".join(f"{float(pr[s]):15.1f}" for s in STAGES)
-              + f" {total:15.1f} {share:9.0%} {budget:9.0f}"
+              + f" {total:15.1f} {share:9.0%} {budget:9.0f} {_f(r['relay_us'], 6, 1)}"
               + ("" if share <= BUSY_SHARE else "  over budget"))
-    print("  decode_other = callback total - the stages measured (decode, counters, bookkeeping)")
+    print("  decode_other = callback total - the stages measured (decode, counters, bookkeeping);"
+          " relay: the relay's mean callback in the same run, on its own clock")
     print(f"  core share = callback total x rate (one executor thread); budget = the callback "
           f"that keeps it at {BUSY_SHARE:.0%} of a core, what meeting the targets needs (above "
           f"it, the input queue grows: loss with best effort, latency with reliable QoS)")
@@ -505,31 +531,32 @@ def print_bound(results):
     encoding), each against the relay of the same run."""
     print("\nthe node against its floor (--bound: the node with its estimate and encoding "
           "replaced by a re-stamped cached answer, run right after it; p99 ratios to the same "
-          "run's relay; callback total us per sample)")
+          "run's relay; mean callback us per sample, the relay's its own clock's)")
     print(f"{'machine':10s} {'rate/s':>6s} {'outputs':>7s} {'run':>3s} | {'node lost':>9s} "
-          f"{'ratio':>7s} {'callback':>8s} | {'floor lost':>10s} {'ratio':>7s} "
-          f"{'callback':>8s} | {'estimate_encode node/floor':>26s}")
+          f"{'ratio':>6s} {'callback':>8s} {'est+enc':>7s} | {'floor lost':>10s} {'ratio':>6s} "
+          f"{'callback':>8s} {'est+enc':>7s} | {'relay callback':>14s}")
     groups: dict = {}
     for r in results:
         if "bound" not in r:
             continue
         groups.setdefault((r["state"], r["rate"], r["outputs"]), []).append(r)
-        nd, bd, rl = r["node"], r["bound"]["node"], r["relay"]
-        pn, pb = r["profile"], r["bound"]["profile"]
+        rl = r["relay"]
+        cols = []
+        for nd, pr in ((r["node"], r["profile"]), (r["bound"]["node"], r["bound"]["profile"])):
+            cols.append(f"{nd[1] - nd[0]:>9d} {_ratio(nd[3], rl[3]):5.2f}x "
+                        f"{float(pr['latency']):8.1f} {float(pr['estimate_encode']):7.1f}")
         print(f"{r['state'][:10]:10s} {r['rate']:6.0f} {'on' if r['outputs'] else 'off':>7s} "
-              f"{r['rep'] + 1:3d} | {nd[1] - nd[0]:9d} {_ratio(nd[3], rl[3]):6.2f}x "
-              f"{float(pn['latency']):8.1f} | {bd[1] - bd[0]:10d} {_ratio(bd[3], rl[3]):6.2f}x "
-              f"{float(pb['latency']):8.1f} | {float(pn['estimate_encode']):12.1f} / "
-              f"{float(pb['estimate_encode']):<11.1f}")
+              f"{r['rep'] + 1:3d} | {cols[0]} |  {cols[1]} | {_f(r['relay_us'], 14, 1)}")
     for (state, rate, outputs), rs in groups.items():
         relay = _best(r["relay"][3] for r in rs)
         node = _ratio(_best(r["node"][3] for r in rs), relay)
         floor = _ratio(_best(r["bound"]["node"][3] for r in rs), relay)
         lost = sum(r["bound"]["node"][1] - r["bound"]["node"][0] for r in rs)
+        verdict = ("the floor meets the target: a faster estimator would"
+                   if lost == 0 and floor <= TARGET_RATIO else
+                   "the floor misses the target too: not the estimator alone")
         print(f"  {state[:10]} {rate:.0f}/s outputs {'on' if outputs else 'off'}: best p99 "
-              f"ratio node {node:.2f}x, floor {floor:.2f}x (floor lost {lost}): "
-              + ("the floor meets the target" if lost == 0 and floor <= TARGET_RATIO
-                 else "even the floor misses the target: not the estimator alone"))
+              f"ratio node {node:.2f}x, floor {floor:.2f}x (floor lost {lost}): {verdict}")
 
 
 def core_budget(callback_us: float, rate: float) -> tuple[float, float]:
