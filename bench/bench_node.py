@@ -439,6 +439,12 @@ def _best(values) -> float:
     return min(v) if v and all(math.isfinite(x) for x in v) else math.nan
 
 
+def _mean(values) -> float:
+    """The mean of the finite ``values`` (nan if none)."""
+    v = [x for x in values if math.isfinite(x)]
+    return sum(v) / len(v) if v else math.nan
+
+
 def _ratio(node: float, relay: float) -> float:
     return node / relay if relay > 0 else math.nan
 
@@ -552,9 +558,19 @@ def print_bound(results):
         node = _ratio(_best(r["node"][3] for r in rs), relay)
         floor = _ratio(_best(r["bound"]["node"][3] for r in rs), relay)
         lost = sum(r["bound"]["node"][1] - r["bound"]["node"][0] for r in rs)
-        verdict = ("the floor meets the target: a faster estimator would"
-                   if lost == 0 and floor <= TARGET_RATIO else
-                   "the floor misses the target too: not the estimator alone")
+        est = _mean(float(r["profile"]["estimate_encode"]) for r in rs)
+        cb_node = _mean(float(r["profile"]["latency"]) for r in rs)
+        cb_floor = _mean(float(r["bound"]["profile"]["latency"]) for r in rs)
+        cb_relay = _mean(r["relay_us"] for r in rs)
+        if lost == 0 and floor <= TARGET_RATIO:
+            verdict = (f"the floor meets the target: an estimate + encoding cheaper than its "
+                       f"{est:.0f} us a sample would")
+        else:
+            verdict = (f"the floor misses it too: without its estimate the node's callback "
+                       f"takes {cb_floor:.0f} us against the relay's {cb_relay:.0f} "
+                       f"({cb_floor / cb_relay:.1f}x; the node {cb_node:.0f}): meeting it needs "
+                       f"the decode, checks, recording and publish cheaper as well, i.e. the "
+                       f"sample path out of Python, not only the estimator")
         print(f"  {state[:10]} {rate:.0f}/s outputs {'on' if outputs else 'off'}: best p99 "
               f"ratio node {node:.2f}x, floor {floor:.2f}x (floor lost {lost}): {verdict}")
 
