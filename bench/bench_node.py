@@ -1,7 +1,7 @@
 """End-to-end benchmark of loads_node against a trivial rclpy relay, in ONE run on this machine
 (prints figures, asserts nothing).
 
-Run: .venv/bin/python bench/bench_node.py [--seconds 4] [--repeat 3] [--no-hog]
+Run: .venv/bin/python bench/bench_node.py [--seconds 4] [--repeat 3] [--no-hog] [--bound]
      [--observe-input] [--rows 1000:on,2000:on,5000:off]
 
 Paths, each fed by its own fresh kinematics_sim (reliable QoS, history depth --depth on both
@@ -24,8 +24,13 @@ path, the relay too, decides the p99 of the run it falls in, not the verdict). W
 adds (its output's receipt minus its input's, per stamp): a stall of the sim or of the probe
 cancels there. All rows run in two machine states: as found ("idle"), and with a busy-loop process
 pinned to one core (``taskset -c 1``; "hog"). Last, the node's per-stage profile of the
-sample callback (profile_*_us from /diagnostics, mean per sample) and an in-process split of
-decode / estimate / encode on the same kind of sample.
+sample callback (profile_*_us from /diagnostics, mean per sample, with the relay's own
+callback time of the same run) and an in-process split of decode / estimate / encode on the
+same kind of sample, back to back and with a 1 ms sleep before each (as the node meets them).
+
+--bound adds a third path after the node in every run: bench/bound_node.py, the same node with
+its estimate and encoding replaced by a re-stamped cached answer, i.e. the floor that a faster
+estimator can reach, with a verdict per row of what the floor shows.
 """
 from __future__ import annotations
 
@@ -58,6 +63,7 @@ STALLED = 3.0                 # a relay run with a p99 over this many times its 
                               # gives no verdict ("stall in relay run")
 BUSY_SHARE = 0.7              # of one core: above it, queueing delays grow without bound
 LEAD_IN = 3.0                 # s of sim samples while DDS matching completes
+GAP = 0.001                   # s idle before each sample of the in-process split's cold run
 STAGES = ("decode_other", "estimate_encode", "publish", "record_enqueue", "rerun_enqueue")
 
 RELAY = r"""
@@ -258,9 +264,11 @@ def node_counts(d):
         g("skipped_overload")
 
 
-def in_process_profile(n: int = 3000) -> dict:
-    """µs per sample of decode (CDR -> Sample), estimate and encode, in this process, on the
-    samples the sim sends (paper wing, heave at k 0.4, U 1 m/s, 1 kHz)."""
+def in_process_profile(n: int = 3000, gap: float = 0.0) -> dict:
+    """µs per sample (mean) of decode (CDR -> Sample), estimate and encode, in this process, on
+    the samples the sim sends (paper wing, heave at k 0.4, U 1 m/s, 1 kHz); ``gap`` [s]: a
+    sleep before each sample, as the node idles between samples (its caches and branch
+    predictors go cold: numpy's dispatch pays most)."""
     from rclpy.serialization import serialize_message
     from ullt_ros.estimation.estimator import LoadEstimator
     from ullt_ros.ros.kinematics_sim import kinematics_msg
@@ -273,15 +281,19 @@ def in_process_profile(n: int = 3000) -> dict:
     est = LoadEstimator(P.estimator_config(values))
     w = 0.4 * 2 * 1.0 / 0.1
     datas = []
-    for i in range(n):
+    for i in range(2 * n):
         ns = 1_700_000_000 * 10**9 + i * 1_000_000
         th = w * i * 1e-3
         m = kinematics_msg(ns, (0.05 * math.cos(th), 0.0, 0.0),
                            (-0.05 * w * math.sin(th), 0.0, 0.0),
                            (-0.05 * w * w * math.cos(th), 0.0, 0.0), speed=1.0)
         datas.append(serialize_message(m))
+    for d in datas[:n]:                           # warm up: the window locked
+        est.push(kinematics_sample_cdr(d))
     t = {"decode": 0, "estimate": 0, "encode": 0}
-    for d in datas:
+    for d in datas[n:]:
+        if gap:
+            time.sleep(gap)
         t0 = time.perf_counter_ns()
         s = kinematics_sample_cdr(d)
         t1 = time.perf_counter_ns()
@@ -527,9 +539,12 @@ def print_tables(results, args):
           f"it, the input queue grows: loss with best effort, latency with reliable QoS)")
     if any("bound" in r for r in results):
         print_bound(results)
-    split = in_process_profile()
-    print("in-process split of the same sample path (this process, 3000 samples): "
-          + ", ".join(f"{k} {v:.1f} us" for k, v in split.items()))
+    hot, cold = in_process_profile(), in_process_profile(gap=GAP)
+    print("in-process split of the same sample path (this process, 3000 samples after 3000, "
+          "mean us), back to back -> with a sleep of "
+          f"{GAP * 1e3:g} ms before each (the node idles between samples; cold caches make "
+          "numpy's many small calls cost several times more): " + ", ".join(
+              f"{k} {hot[k]:.1f} -> {cold[k]:.1f} ({cold[k] / hot[k]:.1f}x)" for k in hot))
 
 
 def print_bound(results):
