@@ -268,7 +268,8 @@ def in_process_profile(n: int = 3000, gap: float = 0.0) -> dict:
     """µs per sample (mean) of decode (CDR -> Sample), estimate and encode, in this process, on
     the samples the sim sends (paper wing, heave at k 0.4, U 1 m/s, 1 kHz); ``gap`` [s]: a
     sleep before each sample, as the node idles between samples (its caches and branch
-    predictors go cold: numpy's dispatch pays most)."""
+    predictors go cold, and every stage, numpy's calls as the pure-Python decode, costs
+    several times more)."""
     from rclpy.serialization import serialize_message
     from ullt_ros.estimation.estimator import LoadEstimator
     from ullt_ros.ros.kinematics_sim import kinematics_msg
@@ -542,8 +543,8 @@ def print_tables(results, args):
     hot, cold = in_process_profile(), in_process_profile(gap=GAP)
     print("in-process split of the same sample path (this process, 3000 samples after 3000, "
           "mean us), back to back -> with a sleep of "
-          f"{GAP * 1e3:g} ms before each (the node idles between samples; cold caches make "
-          "numpy's many small calls cost several times more): " + ", ".join(
+          f"{GAP * 1e3:g} ms before each (the node idles between samples: cold caches and branch "
+          "predictors): " + ", ".join(
               f"{k} {hot[k]:.1f} -> {cold[k]:.1f} ({cold[k] / hot[k]:.1f}x)" for k in hot))
 
 
