@@ -585,8 +585,9 @@ def print_bound(results):
             verdict = (f"the floor misses it too: without its estimate the node's callback "
                        f"takes {cb_floor:.0f} us against the relay's {cb_relay:.0f} "
                        f"({cb_floor / cb_relay:.1f}x; the node {cb_node:.0f}): meeting it needs "
-                       f"the decode, checks, recording and publish cheaper as well, i.e. the "
-                       f"sample path out of Python, not only the estimator")
+                       f"the decode, checks, {'recording ' if outputs else ''}and publish "
+                       f"cheaper as well, i.e. the sample path out of Python, not only the "
+                       f"estimator")
         print(f"  {state[:10]} {rate:.0f}/s outputs {'on' if outputs else 'off'}: best p99 "
               f"ratio node {node:.2f}x, floor {floor:.2f}x (floor lost {lost}): {verdict}")
 
