@@ -585,7 +585,7 @@ def print_bound(results):
             verdict = (f"the floor misses it too: without its estimate the node's callback "
                        f"takes {cb_floor:.0f} us against the relay's {cb_relay:.0f} "
                        f"({cb_floor / cb_relay:.1f}x; the node {cb_node:.0f}): meeting it needs "
-                       f"the decode, checks, {'recording ' if outputs else ''}and publish "
+                       f"the decode, checks{', recording' if outputs else ''} and publish "
                        f"cheaper as well, i.e. the sample path out of Python, not only the "
                        f"estimator")
         print(f"  {state[:10]} {rate:.0f}/s outputs {'on' if outputs else 'off'}: best p99 "
