@@ -1,7 +1,7 @@
 """End-to-end benchmark of loads_node against a trivial rclpy relay, in ONE run on this machine
 (prints figures, asserts nothing).
 
-Run: .venv/bin/python bench/bench_node.py [--seconds 4] [--repeat 3] [--no-hog] [--bound]
+Run: .venv/bin/python bench/bench_node.py [--seconds 4] [--repeat 3] [--no-hog] [--no-bound]
      [--observe-input] [--rows 1000:on,2000:on,5000:off]
 
 Paths, each fed by its own fresh kinematics_sim (reliable QoS, history depth --depth on both
@@ -28,9 +28,9 @@ sample callback (profile_*_us from /diagnostics, mean per sample, with the relay
 callback time of the same run) and an in-process split of decode / estimate / encode on the
 same kind of sample, back to back and with a 1 ms sleep before each (as the node meets them).
 
---bound adds a third path after the node in every run: bench/bound_node.py, the same node with
-its estimate and encoding replaced by a re-stamped cached answer, i.e. the floor that a faster
-estimator can reach, with a verdict per row of what the floor shows.
+Every run also feeds a third path after the node (unless --no-bound): bench/bound_node.py, the
+same node with its estimate and encoding replaced by a re-stamped cached answer, i.e. the floor
+that a faster estimator can reach, with a verdict per row of what the floor shows.
 """
 from __future__ import annotations
 
@@ -331,10 +331,10 @@ def main():
                     help="the probe also reads each path's kinematics (best effort), for the "
                          "'adds' columns: what the path itself adds to the latency. It loads "
                          "the probe and the sim, and so shifts the ratios")
-    ap.add_argument("--bound", action="store_true",
-                    help="also run bench/bound_node.py, the node with its estimate and encoding "
-                         "replaced by a re-stamped cached answer, after the node in every run: "
-                         "the floor a faster estimator can reach, in the same run")
+    ap.add_argument("--no-bound", dest="bound", action="store_false",
+                    help="skip the node's floor (bench/bound_node.py: the node with its "
+                         "estimate and encoding replaced by a re-stamped cached answer, run "
+                         "after the node in every run: what a faster estimator can reach)")
     ap.add_argument("--repeat", type=int, default=3,
                     help="runs of every row (relay and node alternately); the verdict "
                          "compares each path's best run")
@@ -551,7 +551,7 @@ def print_tables(results, args):
 def print_bound(results):
     """The node against its floor (bound_node.py: the same node without its estimate and
     encoding), each against the relay of the same run."""
-    print("\nthe node against its floor (--bound: the node with its estimate and encoding "
+    print("\nthe node against its floor (bound_node.py: the node with its estimate and encoding "
           "replaced by a re-stamped cached answer, run right after it; p99 ratios to the same "
           "run's relay; mean callback us per sample, the relay's its own clock's)")
     print(f"{'machine':10s} {'rate/s':>6s} {'outputs':>7s} {'run':>3s} | {'node lost':>9s} "

@@ -1,4 +1,4 @@
-"""loads_node with its own work taken out, for ``bench_node.py --bound`` (not a product).
+"""loads_node with its own work taken out, for ``bench_node.py`` (not a product).
 
 The node is the real one (its decode, checks, counters, recording, Rerun frames, publish and
 executor) except that the estimate and its encoding are replaced, once the first valid answer
