@@ -30,7 +30,8 @@ same kind of sample, back to back and with a 1 ms sleep before each (as the node
 
 Every run also feeds a third path after the node (unless --no-bound): bench/bound_node.py, the
 same node with its estimate and encoding replaced by a re-stamped cached answer, i.e. the floor
-that a faster estimator can reach, with a verdict per row of what the floor shows.
+that a faster estimator can reach (one untimed run first gives it its answer), with a verdict
+per row of what the floor shows.
 """
 from __future__ import annotations
 
@@ -392,6 +393,9 @@ def main():
             kids = psutil.Process(p.pid).children()
             out_pid[p.name] = [k.pid for k in kids
                                if "ullt_ros.formats.outputs" in " ".join(k.cmdline())]
+        for p in bounds.values():                   # each floor keeps its first valid answer
+            b.run_sim(f"warm_{p.name}", 1000.0, f"/{p.name}/kinematics")   # from this on
+            b.rec[p.name].take()
         loads = [("idle", None)] if args.no_hog else [("idle", None), ("hog", True)]
         for state, hog in loads:
             hog_proc = None
