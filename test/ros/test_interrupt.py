@@ -30,9 +30,9 @@ PROBE = textwrap.dedent("""
 
     rclpy.init()                    # rclpy's signal handlers, as the node's main() installs
     data = serialize_message(JointState(name=["flap", "pitch"], position=[0.1, 0.2]))
-    out = {"wrapped": [], "bare": 0}
-    for attempt in range(30):       # until a SIGINT lands inside the deserializer
-        deadline = time.monotonic() + 5.0
+    out = {"wrapped": [], "bare": 0, "late": 0}
+    for attempt in range(15):       # until a SIGINT lands inside the deserializer
+        deadline = time.monotonic() + 3.0
         try:
             threading.Timer(0.02, os.kill, (os.getpid(), signal.SIGINT)).start()
             while time.monotonic() < deadline:
@@ -41,11 +41,12 @@ PROBE = textwrap.dedent("""
                 except Exception as exc:
                     out["wrapped"].append([type(exc).__name__, _interrupted(exc)])
                     break
-            else:
-                out["no_signal"] = True
+            else:                   # not within 3 s (a loaded machine, seen once in CI):
+                out["late"] += 1    # wait for it outside the decode, then try again
+                time.sleep(2.0)
         except KeyboardInterrupt:   # landed in Python code (this loop's, rclpy's) instead
             out["bare"] += 1
-        if out["wrapped"] or out.get("no_signal"):
+        if out["wrapped"]:
             break
     try:
         deserialize_message(b"\\x00\\x01\\x00\\x00garbage", JointState)
@@ -63,7 +64,6 @@ def test_rclpy_deserializer_wraps_a_ctrl_c():
                        timeout=100)
     assert r.returncode == 0, r.stderr[-3000:]
     out = json.loads(r.stdout.strip().splitlines()[-1])
-    assert "no_signal" not in out, out
     assert out["wrapped"], out                   # a SIGINT met the deserializer
     name, interrupted = out["wrapped"][0]
     assert name == "TypeError" and interrupted is True, out
