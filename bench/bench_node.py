@@ -13,8 +13,8 @@ process (rclpy EventsExecutor, raw CDR, only the header stamp read, reliable dep
               node's QoS (subscription reliable depth --depth, publisher reliable depth 10);
 * loads_node: outputs on (record:=true, rerun_mode:=save) or off, profile:=true.
 
-A row is one rate and output setting; the relay and the node run it one after the other,
---repeat times, alternately. Figures per run and path: probe loss (stamps missing in the
+A row is one rate and output setting; the relay, the node and its floor run it one after the
+other, --repeat times, in turn. Figures per run and path: probe loss (stamps missing in the
 window), node rx / sent (its /diagnostics), latency stamp -> probe receipt p50 / p99 [ms]
 (the sim clock is the system time), CPU of the node and of its output process; then the
 node / relay p99 ratio (targets: zero loss, <= 1.5x), per run and for the row: the best
@@ -337,7 +337,7 @@ def main():
                          "estimate and encoding replaced by a re-stamped cached answer, run "
                          "after the node in every run: what a faster estimator can reach)")
     ap.add_argument("--repeat", type=int, default=3,
-                    help="runs of every row (relay and node alternately); the verdict "
+                    help="runs of every row (relay, node and floor in turn); the verdict "
                          "compares each path's best run")
     args = ap.parse_args()
     if args.repeat < 1:
@@ -396,6 +396,9 @@ def main():
         for p in bounds.values():                   # each floor keeps its first valid answer
             b.run_sim(f"warm_{p.name}", 1000.0, f"/{p.name}/kinematics")   # from this on
             b.rec[p.name].take()
+            if not p.wait_log("answer cached", 10):
+                print(f"  ! {p.name} has no valid answer after its warm-up run: its runs "
+                      f"measure the real estimate until it has one")
         loads = [("idle", None)] if args.no_hog else [("idle", None), ("hog", True)]
         for state, hog in loads:
             hog_proc = None
@@ -439,13 +442,16 @@ def main():
 
 
 def relay_callback(relay, offset: int, timeout: float = 5.0) -> float:
-    """The relay's mean callback time [us] of the run just over: the line it logs after 1 s
-    without input (nan if none comes)."""
+    """The relay's mean callback time [us] over the run just over: the lines it logged since
+    ``offset`` (one after each second without input), weighted by their sample counts; nan if
+    none comes within ``timeout`` s."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        for line in relay.log_since(offset).splitlines():
-            if line.startswith("relay callback "):
-                return float(line.split()[2])
+        lines = [ln.split() for ln in relay.log_since(offset).splitlines()
+                 if ln.startswith("relay callback ")]
+        if lines:           # "relay callback <us> us over <n>"
+            n = sum(int(w[5]) for w in lines)
+            return sum(float(w[2]) * int(w[5]) for w in lines) / n
         time.sleep(0.1)
     return math.nan
 
@@ -557,7 +563,8 @@ def print_bound(results):
     encoding), each against the relay of the same run."""
     print("\nthe node against its floor (bound_node.py: the node with its estimate and encoding "
           "replaced by a re-stamped cached answer, run right after it; p99 ratios to the same "
-          "run's relay; mean callback us per sample, the relay's its own clock's)")
+          "run's relay; mean callback us per sample: node and floor over their last "
+          "diagnostics window with input, the relay over its whole run, on its own clock)")
     print(f"{'machine':10s} {'rate/s':>6s} {'outputs':>7s} {'run':>3s} | {'node lost':>9s} "
           f"{'ratio':>6s} {'callback':>8s} {'est+enc':>7s} | {'floor lost':>10s} {'ratio':>6s} "
           f"{'callback':>8s} {'est+enc':>7s} | {'relay callback':>14s}")
@@ -579,19 +586,28 @@ def print_bound(results):
         floor = _ratio(_best(r["bound"]["node"][3] for r in rs), relay)
         lost = sum(r["bound"]["node"][1] - r["bound"]["node"][0] for r in rs)
         est = _mean(float(r["profile"]["estimate_encode"]) for r in rs)
+        est_floor = _mean(float(r["bound"]["profile"]["estimate_encode"]) for r in rs)
         cb_node = _mean(float(r["profile"]["latency"]) for r in rs)
         cb_floor = _mean(float(r["bound"]["profile"]["latency"]) for r in rs)
         cb_relay = _mean(r["relay_us"] for r in rs)
-        if lost == 0 and floor <= TARGET_RATIO:
-            verdict = (f"the floor meets the target: an estimate + encoding cheaper than its "
-                       f"{est:.0f} us a sample would")
+        node_lost = sum(r["node"][1] - r["node"][0] for r in rs)
+        node_ok = node_lost == 0 and node <= TARGET_RATIO
+        floor_ok = lost == 0 and floor <= TARGET_RATIO
+        if not math.isfinite(floor):
+            verdict = "no verdict (a run without figures)"
+        elif node_ok:
+            verdict = "the node meets the target" + (
+                ", and so does the floor" if floor_ok else " (the floor's runs met a stall)")
+        elif floor_ok:
+            verdict = (f"the floor meets the target: an estimate + encoding between the "
+                       f"floor's {est_floor:.0f} and the node's {est:.0f} us a sample would")
         else:
             verdict = (f"the floor misses it too: without its estimate the node's callback "
                        f"takes {cb_floor:.0f} us against the relay's {cb_relay:.0f} "
                        f"({cb_floor / cb_relay:.1f}x; the node {cb_node:.0f}): meeting it needs "
-                       f"the decode, checks{', recording' if outputs else ''} and publish "
-                       f"cheaper as well, i.e. the sample path out of Python, not only the "
-                       f"estimator")
+                       f"the decode, source check{', recording' if outputs else ''} and "
+                       f"publish cheaper as well, i.e. the sample path out of Python, not only "
+                       f"the estimator")
         print(f"  {state[:10]} {rate:.0f}/s outputs {'on' if outputs else 'off'}: best p99 "
               f"ratio node {node:.2f}x, floor {floor:.2f}x (floor lost {lost}): {verdict}")
 

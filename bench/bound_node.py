@@ -1,10 +1,12 @@
 """loads_node with its own work taken out, for ``bench_node.py`` (not a product).
 
-The node is the real one (its decode, checks, counters, recording, Rerun frames, publish and
-executor) except that the estimate and its encoding are replaced, once the first valid answer
-exists, by that answer's WingLoads bytes re-stamped with each sample's stamp: what the node
-would cost with an estimator that costs nothing. Its p99 against the relay's is the floor that
-a faster estimator (compiled code) can reach, measured in the same run as the node itself.
+The node is the real one (its decode, source check, counters, recording, Rerun frames, publish
+and executor) except that the estimate and its encoding are replaced, once the first valid
+answer exists, by that answer's WingLoads (and WrenchStamped) bytes re-stamped with each
+sample's stamp: what the node would cost with an estimator that costs nothing (and without the
+estimator's own checks of the sample). It logs "answer cached" once it has one. Its p99
+against the relay's is the floor that a faster estimator (compiled code) can reach, measured
+in the same run as the node itself.
 
 Run: bound_node.py --ros-args ... (the arguments of loads_node)
 """
@@ -26,10 +28,18 @@ def _cached(self: LoadsPipeline, sample) -> Output:
         out = _process(self, sample)
         if out.estimate.valid:
             self.__dict__["_bound_answer"] = out
+            print("[bound_node] answer cached", flush=True)
         return out
-    buf = bytearray(first.loads)
-    _STAMP.pack_into(buf, 4, *divmod(sample.stamp_ns, NS_PER_S))
-    return Output(first.estimate, bytes(buf), first.wrench)
+    stamp = divmod(sample.stamp_ns, NS_PER_S)
+    return Output(first.estimate, _restamped(first.loads, stamp),
+                  None if first.wrench is None else _restamped(first.wrench, stamp))
+
+
+def _restamped(data: bytes, stamp) -> bytes:
+    """``data`` (a message that starts with a std_msgs/Header) with the header stamp."""
+    buf = bytearray(data)
+    _STAMP.pack_into(buf, 4, *stamp)
+    return bytes(buf)
 
 
 LoadsPipeline.process = _cached           # type: ignore[method-assign]

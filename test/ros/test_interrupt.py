@@ -31,10 +31,12 @@ PROBE = textwrap.dedent("""
     rclpy.init()                    # rclpy's signal handlers, as the node's main() installs
     data = serialize_message(JointState(name=["flap", "pitch"], position=[0.1, 0.2]))
     out = {"wrapped": [], "bare": 0, "late": 0}
-    for attempt in range(15):       # until a SIGINT lands inside the deserializer
+    for attempt in range(10):       # until a SIGINT lands inside the deserializer
         deadline = time.monotonic() + 3.0
+        timer = threading.Timer(0.02, os.kill, (os.getpid(), signal.SIGINT))
+        timer.daemon = True
         try:
-            threading.Timer(0.02, os.kill, (os.getpid(), signal.SIGINT)).start()
+            timer.start()
             while time.monotonic() < deadline:
                 try:
                     deserialize_message(data, JointState)
@@ -44,8 +46,11 @@ PROBE = textwrap.dedent("""
             else:                   # not within 3 s (a loaded machine, seen once in CI):
                 out["late"] += 1    # wait for it outside the decode, then try again
                 time.sleep(2.0)
+            timer.cancel()          # (not sent by now: never; sent: it lands in this try)
+            timer.join()
         except KeyboardInterrupt:   # landed in Python code (this loop's, rclpy's) instead
             out["bare"] += 1
+            timer.join()
         if out["wrapped"]:
             break
     try:
