@@ -28,30 +28,28 @@ PROBE = textwrap.dedent("""
     from sensor_msgs.msg import JointState
     from ullt_ros.ros.loads_node import _interrupted
 
+    # Ctrl-C raises KeyboardInterrupt here whatever this process inherited: started from a
+    # background job of a shell without job control, SIGINT comes ignored and Python then
+    # installs no handler (a CI run met it: the signal never arrived)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     rclpy.init()                    # rclpy's signal handlers, as the node's main() installs
     data = serialize_message(JointState(name=["flap", "pitch"], position=[0.1, 0.2]))
-    out = {"wrapped": [], "bare": 0, "late": 0}
-    for attempt in range(10):       # until a SIGINT lands inside the deserializer
-        deadline = time.monotonic() + 3.0
-        timer = threading.Timer(0.02, os.kill, (os.getpid(), signal.SIGINT))
-        timer.daemon = True
+    out = {"wrapped": [], "bare": 0}
+    for attempt in range(30):       # until a SIGINT lands inside the deserializer
+        deadline = time.monotonic() + 5.0
         try:
-            timer.start()
+            threading.Timer(0.02, os.kill, (os.getpid(), signal.SIGINT)).start()
             while time.monotonic() < deadline:
                 try:
                     deserialize_message(data, JointState)
                 except Exception as exc:
                     out["wrapped"].append([type(exc).__name__, _interrupted(exc)])
                     break
-            else:                   # not within 3 s (a loaded machine, seen once in CI):
-                out["late"] += 1    # wait for it outside the decode, then try again
-                time.sleep(2.0)
-            timer.cancel()          # (not sent by now: never; sent: it lands in this try)
-            timer.join()
+            else:
+                out["no_signal"] = True
         except KeyboardInterrupt:   # landed in Python code (this loop's, rclpy's) instead
             out["bare"] += 1
-            timer.join()
-        if out["wrapped"]:
+        if out["wrapped"] or out.get("no_signal"):
             break
     try:
         deserialize_message(b"\\x00\\x01\\x00\\x00garbage", JointState)
@@ -69,6 +67,7 @@ def test_rclpy_deserializer_wraps_a_ctrl_c():
                        timeout=100)
     assert r.returncode == 0, r.stderr[-3000:]
     out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert "no_signal" not in out, out
     assert out["wrapped"], out                   # a SIGINT met the deserializer
     name, interrupted = out["wrapped"][0]
     assert name == "TypeError" and interrupted is True, out
