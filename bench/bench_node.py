@@ -40,7 +40,6 @@ import math
 import os
 import shutil
 import signal
-import struct
 import subprocess
 import sys
 import tempfile
@@ -58,6 +57,7 @@ from std_msgs.msg import Header  # noqa: E402
 from ullt_msgs.msg import WingKinematics, WingLoads  # noqa: E402
 
 import ullt_ros.ros.testing as H  # noqa: E402
+from ullt_ros.formats.cdr import header_stamp  # noqa: E402
 
 TARGET_RATIO = 1.5            # node p99 / relay p99
 STALLED = 3.0                 # a relay run with a p99 over this many times its best run's
@@ -123,7 +123,7 @@ class Stamps:
 
     def _cb(self, data: bytes):
         t = time.time_ns()
-        sec, nsec = struct.unpack_from("<iI", data, 4)    # CDR header, then std_msgs/Header
+        sec, nsec = header_stamp(data)
         self.rows.append((sec * 1_000_000_000 + nsec, t))
 
     def take(self):

@@ -27,7 +27,6 @@ import argparse
 import os
 import random
 import signal
-import struct
 import tempfile
 import time
 from pathlib import Path
@@ -36,6 +35,7 @@ import numpy as np
 
 
 import ullt_ros.ros.testing as T  # noqa: E402  (the streamed case and process helpers)
+from ullt_ros.formats.cdr import header_stamp, restamped  # noqa: E402
 
 K, H0_STAR, SPEED, CHORD = 0.4, 0.5, 0.1, 0.1
 TARGET_REPLAY = 50_000.0
@@ -182,10 +182,7 @@ def synthetic_loads(n: int, u: float = 1.0):
             cycle.append(out.loads)
     datas = []
     for i in range(n):
-        b = bytearray(cycle[i % len(cycle)])
-        ns = t0 + i * 1_000_000
-        struct.pack_into("<iI", b, 4, ns // 10**9, ns % 10**9)
-        datas.append(bytes(b))
+        datas.append(restamped(cycle[i % len(cycle)], t0 + i * 1_000_000))
     return datas, est, t0
 
 
@@ -240,9 +237,8 @@ def node_run(rate: float, seconds: float, config: str, base: Path, env: dict, ct
     ex.add_node(node)
     qos = QoSProfile(depth=T.DEPTH, reliability=ReliabilityPolicy.RELIABLE)
     stamps = []
-    head = struct.Struct("<iI")
     sub = node.create_subscription(WingLoads, "/loads_node/loads",
-                                   lambda d: stamps.append(head.unpack_from(d, 4)), qos,
+                                   lambda d: stamps.append(header_stamp(d)), qos,
                                    raw=True)
     diag = {}
 

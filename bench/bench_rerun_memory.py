@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import struct
 import sys
 import tempfile
 import time
@@ -61,6 +60,7 @@ def main() -> None:
     args = ap.parse_args()
 
     from ullt_ros.formats import allocator
+    from ullt_ros.formats.cdr import restamped
     from ullt_ros.formats.messages import model_bytes
     from ullt_ros.formats.outputs import OUTPUT_PROCESS_ENV
     from ullt_ros.formats.rerun_view import RerunLog
@@ -93,10 +93,7 @@ def main() -> None:
         for i in range(0, total, run):
             batch = []
             for j in range(i, i + run):
-                b = bytearray(datas[j % per_cycle])
-                ns = t0 + j * 1_000_000
-                struct.pack_into("<iI", b, 4, ns // 10**9, ns % 10**9)
-                batch.append(bytes(b))
+                batch.append(restamped(datas[j % per_cycle], t0 + j * 1_000_000))
             log.log_loads(batch)
             log.tick()
             if (i + run) % 1000 == 0:

@@ -26,12 +26,13 @@ from __future__ import annotations
 import argparse
 import os
 import signal
-import struct
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+from ullt_ros.formats.cdr import header_stamp
 
 
 def main() -> None:
@@ -77,10 +78,9 @@ def main() -> None:
     ex = EventsExecutor(context=ctx)
     ex.add_node(probe)
     stamps: list = []
-    head = struct.Struct("<iI")
     qos = QoSProfile(depth=T.DEPTH, reliability=ReliabilityPolicy.RELIABLE)
     sub = probe.create_subscription(WingLoads, "/loads_node/loads",
-                                    lambda d: stamps.append(head.unpack_from(d, 4)), qos,
+                                    lambda d: stamps.append(header_stamp(d)), qos,
                                     raw=True)
     diag = T.latest_diagnostics(probe, qos=qos)
 

@@ -12,13 +12,10 @@ Run: bound_node.py --ros-args ... (the arguments of loads_node)
 """
 from __future__ import annotations
 
-import struct
-
-from ullt_ros.estimation.sample import NS_PER_S
+from ullt_ros.formats.cdr import restamped
 from ullt_ros.pipeline import LoadsPipeline, Output
 from ullt_ros.ros import loads_node
 
-_STAMP = struct.Struct("<iI")          # CDR encapsulation, then std_msgs/Header's stamp
 _process = LoadsPipeline.process
 
 
@@ -30,16 +27,9 @@ def _cached(self: LoadsPipeline, sample) -> Output:
             self.__dict__["_bound_answer"] = out
             print("[bound_node] answer cached", flush=True)
         return out
-    stamp = divmod(sample.stamp_ns, NS_PER_S)
-    return Output(first.estimate, _restamped(first.loads, stamp),
-                  None if first.wrench is None else _restamped(first.wrench, stamp))
-
-
-def _restamped(data: bytes, stamp) -> bytes:
-    """``data`` (a message that starts with a std_msgs/Header) with the header stamp."""
-    buf = bytearray(data)
-    _STAMP.pack_into(buf, 4, *stamp)
-    return bytes(buf)
+    ns = sample.stamp_ns
+    return Output(first.estimate, restamped(first.loads, ns),
+                  None if first.wrench is None else restamped(first.wrench, ns))
 
 
 LoadsPipeline.process = _cached           # type: ignore[method-assign]

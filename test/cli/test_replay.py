@@ -11,7 +11,6 @@ import contextlib
 import io
 import json
 import math
-import struct
 import subprocess
 import sys
 from pathlib import Path
@@ -21,7 +20,7 @@ import pytest
 import yaml
 
 from support.live_recording import live_run
-from ullt_ros.formats.cdr import decode_kinematics
+from ullt_ros.formats.cdr import decode_kinematics, header_stamp
 from ullt_ros.ros.testing import (CHORD, H0, K, LOADS_FIELDS, PAPER, RATE, REPO, U, fields_equal,
                                   rerun_cli, stamp_ns)
 
@@ -82,7 +81,7 @@ def _raw_loads(bag) -> dict[int, bytes]:
     from ullt_ros.formats.bag_reader import read_bag
     out = {}
     for r in read_bag(bag, topics=["/loads_node/loads"]).records:
-        sec, nsec = struct.unpack_from("<iI", r.data, 4)
+        sec, nsec = header_stamp(r.data)
         out[sec * 1_000_000_000 + nsec] = r.data
     return out
 

@@ -12,7 +12,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from ullt_msgs.msg import WingKinematics, WingLoads
 
 from ullt_ros.formats.cdr import (LOADS_ARRAYS, LOADS_SCALARS, decode_kinematics, encode_loads,
-                                  encode_wrench)
+                                  encode_wrench, header_stamp, restamped)
 
 pytestmark = pytest.mark.ros
 
@@ -236,3 +236,21 @@ def test_kinematics_sample_cdr_equals_the_message_path():
     for cut in range(len(data)):
         with pytest.raises((ValueError, struct.error)):
             kinematics_sample_cdr(data[:cut])
+
+
+@pytest.mark.parametrize("msg", [
+    WingLoads(cl=[0.1, -0.2], lev_flags=[True, False]),
+    WrenchStamped(),
+    WingKinematics(heave=0.01, pitch_rate=-2.0),
+])
+def test_header_stamp_and_restamped_against_rclpy(msg):
+    """Any message that starts with a std_msgs/Header: its stamp is read where rclpy wrote it,
+    and a restamped copy deserializes to the new stamp with every other field unchanged."""
+    msg.header.stamp.sec, msg.header.stamp.nanosec = 1_700_000_123, 456_789_012
+    msg.header.frame_id = "wing_left"
+    data = serialize_message(msg)
+    assert header_stamp(data) == (1_700_000_123, 456_789_012)
+    out = deserialize_message(restamped(data, 5 * 10**9 + 7), type(msg))
+    assert (out.header.stamp.sec, out.header.stamp.nanosec) == (5, 7)
+    out.header.stamp = msg.header.stamp
+    assert out == msg

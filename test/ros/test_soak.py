@@ -40,12 +40,12 @@ from __future__ import annotations
 import os
 import re
 import signal
-import struct
 import time
 
 import numpy as np
 import pytest
 
+from ullt_ros.formats.cdr import header_stamp
 from ullt_ros.ros.testing import DEPTH, Proc, floor_slope_mb_per_min, \
     latest_diagnostics, memory_mb, node_argv, random_domain, reliable, rerun_cli, ros_env, \
     sim_argv, slope_mb_per_min
@@ -80,10 +80,9 @@ def test_soak_1khz_record_and_rerun(tmp_path):
         ex = EventsExecutor(context=ctx)
         ex.add_node(probe)
         stamps: list = []
-        head = struct.Struct("<iI")
         qos = QoSProfile(depth=DEPTH, reliability=ReliabilityPolicy.RELIABLE)
         sub = probe.create_subscription(WingLoads, "/loads_node/loads",
-                                        lambda d: stamps.append(head.unpack_from(d, 4)), qos,
+                                        lambda d: stamps.append(header_stamp(d)), qos,
                                         raw=True)
         diag = latest_diagnostics(probe, qos=qos)
 

@@ -14,7 +14,8 @@ import struct
 import numpy as np
 
 __all__ = ["Kinematics", "decode_kinematics", "decode_kinematics_fields", "encode_loads",
-           "encode_wrench", "encode_model", "LOADS_SCALARS", "LOADS_ARRAYS"]
+           "encode_wrench", "encode_model", "header_stamp", "restamped", "LOADS_SCALARS",
+           "LOADS_ARRAYS"]
 
 _ENCAPSULATION = b"\x00\x01\x00\x00"         # CDR little endian, no options
 _F8, _U8 = np.dtype("<f8"), np.dtype(np.uint8)
@@ -150,6 +151,23 @@ _LAYOUTS: dict = {}
 _SCALARS = struct.Struct(f"<{len(LOADS_SCALARS)}d")
 _STAMP = struct.Struct("<iI")
 _STATUS_VALID = struct.Struct("<HB")
+#: where the stamp of a message that starts with a std_msgs/Header is: after the encapsulation
+_HEADER_STAMP = 4
+
+
+def header_stamp(data) -> tuple[int, int]:
+    """(sec, nanosec) of the header stamp of any serialized message that starts with a
+    std_msgs/Header (WingKinematics, WingLoads, WrenchStamped, JointState, ...);
+    ``struct.error`` if ``data`` is too short."""
+    return _STAMP.unpack_from(data, _HEADER_STAMP)
+
+
+def restamped(data: bytes, stamp_ns: int) -> bytes:
+    """``data`` (a message that starts with a std_msgs/Header) with its header stamp set to
+    ``stamp_ns`` [ns]."""
+    buf = bytearray(data)
+    _STAMP.pack_into(buf, _HEADER_STAMP, *divmod(stamp_ns, 1_000_000_000))
+    return bytes(buf)
 
 
 def encode_loads(sec: int, nanosec: int, frame_id: str, *, mode: int, scalars, arrays,

@@ -40,6 +40,7 @@ from ullt_ros.estimation.outputs import Status
 from ullt_ros.estimation.sample import RejectedSample, Sample
 from ullt_ros.estimation.shedding import LoadShedder
 from ullt_ros.estimation.source import SourceLock
+from ullt_ros.formats.cdr import header_stamp
 from ullt_ros.formats.outputs import BAG, RERUN, Outputs, RerunConfig, StageTimes
 from ullt_ros.formats.messages import (BOOL_TYPE, DIAGNOSTICS_TYPE, JOINT_STATE_TYPE,
                                        KINEMATICS_TYPE, LOADS_TYPE, MODEL_TYPE, WRENCH_TYPE,
@@ -63,7 +64,6 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-_STAMP = struct.Struct("<iI")
 #: s between checks of whether ~/loads and ~/wrench have a matched subscription
 SUBSCRIBER_CHECK = 0.05
 
@@ -436,7 +436,7 @@ class LoadsNode(Node):
         t0 = time.perf_counter()
         shed = self._shed
         try:
-            sec, nsec = _STAMP.unpack_from(data, 4)          # header.stamp, any CDR header
+            sec, nsec = header_stamp(data)
             lag = (self._clock_ns() - sec * 1_000_000_000 - nsec) * 1e-9
         except struct.error:
             lag = math.nan
