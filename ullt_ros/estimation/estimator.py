@@ -32,6 +32,7 @@ from ullt_ros.core.conventions import LESP_CRITICAL_PAPER, frequency_hz
 from ullt_ros.core.geometry import Wing
 from ullt_ros.core.transfer import TransferTable
 from ullt_ros.core.ullt import DEFAULT_TERMS, default_stations, station_weights
+from ullt_ros.estimation.block import EstimateBlock, SampleBlock
 from ullt_ros.estimation.bounds import Bounds
 from ullt_ros.estimation.harmonic import HarmonicTracker
 from ullt_ros.estimation.outputs import INVALID_BITS, Status
@@ -373,6 +374,178 @@ class LoadEstimator:
         self._pending = None        # back on the timeline: the held jump was a glitch (cleared
         return est                  # only now: a refused sample leaves it held)
 
+    # -- blocks ----------------------------------------------------------------------------
+    def push_block(self, block: SampleBlock) -> EstimateBlock:
+        """``push`` of every sample of ``block`` in turn, as columns: row i of the result is,
+        bit for bit, what ``push(block.sample(i))`` would return at that point (refused
+        samples: ``accepted`` False and their reason). The same state results.
+
+        In harmonic mode, the runs of samples that need nothing but the tracked fit (locked,
+        no refit due, on the timeline, inside every bound) are evaluated as arrays, with the
+        same floating-point operations as ``push`` (``np.matmul`` of a stack of vectors is the
+        same BLAS gemv / dot per row); every other sample goes through ``push``."""
+        n = len(block)
+        out = EstimateBlock.empty(n, self.n_st)
+        fast = isinstance(self._strategy, HarmonicTracker) and n > 1
+        screen = self._screen_block(block) if fast else None
+        i = 0
+        while i < n:
+            m = self._fast_run(block, screen, i) if screen is not None else 0
+            if m:
+                self._run_block(block, screen, i, i + m, out)
+                out.vectorized += m
+                i += m
+                continue
+            try:
+                e = self.push(block.sample(i))
+            except RejectedSample as exc:
+                out.reject(i, exc.reason)
+            else:
+                out.put(i, e)
+                if e.status & _IMPLAUSIBLE:
+                    drift = self.rates_drifting
+                    if drift:
+                        out.drifting[i] = drift
+            i += 1
+        return out
+
+    def _screen_block(self, block: SampleBlock) -> dict:
+        """What of ``_take`` and ``_check`` does not depend on the state, for every row: U,
+        q (heave/cbar, pitch, flap), and ``ok``: the row passes every input check and needs
+        no repivot and no slow-flow handling (False: ``push`` decides)."""
+        cfg = self._config
+        b = self.bounds
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+            sp = block.speed
+            U = np.where(sp != sp, cfg.speed, sp)
+            q = np.column_stack([block.heave / self.cbar, block.pitch, block.flap])
+            piv = block.pivot
+            ok = (piv != piv) | (piv == cfg.pivot)
+            ok &= np.abs(block.stamp_ns) <= MAX_STAMP_NS
+            ok &= np.isfinite(q).all(axis=1) & np.isfinite(U) & (U > 0) & (U <= b.max_speed)
+            ok &= (np.abs(q) <= np.array(self._bq)).all(axis=1)
+            ok &= U >= cfg.min_speed
+            if self._use_rates:
+                ts = self.cbar / (2.0 * U)
+                lim_scale = np.array([self.cbar, 1.0, 1.0])
+                for v, lim, f in ((block.rates, self._brate, ts),
+                                  (block.accels, self._baccel, ts * ts)):
+                    a = np.abs(v)
+                    ok &= ~(a == math.inf).any(axis=1)
+                    ok &= ((v != v) | (a * f[:, None] <= np.array(lim) * lim_scale)).all(axis=1)
+            hi = np.maximum(U[1:], U[:-1])
+            jump = (np.abs(U[1:] - U[:-1]) > SPEED_JUMP * hi) & (hi >= cfg.min_speed)
+        return {"U": U, "q": q, "ok": ok, "jump": jump, "d": np.diff(block.stamp_ns)}
+
+    def _fast_run(self, block: SampleBlock, screen: dict, i: int) -> int:
+        """How many rows from ``i`` on can be evaluated as arrays (0: ``push`` row i)."""
+        st = self._strategy
+        assert isinstance(st, HarmonicTracker)
+        last = self._last_ns
+        iv = self._intervals
+        if (st.status or self._pending is not None or last is None or self._resyncing
+                or (self._max_gap_ns is None and len(iv) < GAP_MIN_INTERVALS)):
+            return 0
+        end = min(len(block), i + st.steps_before_refit)
+        if end - i < 2:
+            return 0
+        ok = screen["ok"][i:end].copy()
+        U = screen["U"]
+        lu = self._last_U
+        u0 = float(U[i])
+        hi = u0 if lu is None or u0 > lu else lu
+        if lu is not None and abs(u0 - lu) > SPEED_JUMP * hi and hi >= self._config.min_speed:
+            ok[0] = False
+        ok[1:] &= ~screen["jump"][i:end - 1]
+        d = np.empty(end - i, dtype=np.int64)
+        d[0] = int(block.stamp_ns[i]) - last
+        d[1:] = screen["d"][i:end - 1]
+        if self._max_gap_ns is not None:
+            ok &= (d > 0) & (d <= self._max_gap_ns)
+        else:
+            # each interval against GAP_FACTOR x the largest of the GAP_HISTORY before it
+            # (those of the run included): within the gap limit of ``_gap_ns`` (whose floor
+            # only raises it), so on the timeline
+            hist = np.array(iv, dtype=np.int64)
+            before = np.concatenate([np.zeros(GAP_HISTORY - hist.size, np.int64), hist, d])
+            window = np.lib.stride_tricks.sliding_window_view(before, GAP_HISTORY)
+            ok &= (d > 0) & (d <= GAP_FACTOR * window[:d.size].max(axis=1))
+        bad = np.flatnonzero(~ok)
+        return int(bad[0]) if bad.size else end - i
+
+    def _run_block(self, block: SampleBlock, screen: dict, i: int, j: int,
+                   out: EstimateBlock) -> None:
+        """Rows i..j-1 (``_fast_run``): ``_process`` and ``_estimate`` over arrays."""
+        st = self._strategy
+        assert isinstance(st, HarmonicTracker) and self._t0_ns is not None
+        stamps = block.stamp_ns[i:j]
+        U = screen["U"][i:j]
+        t = (stamps - self._t0_ns) * 1e-9
+        y, k = st.step_block(t, screen["q"][i:j], U)
+        n, n_out = self.n_st, 2 + 3 * self.n_st
+        o = y[:, :n_out]
+        alpha, qdot = y[:, n_out + 1], y[:, n_out + 3:]
+        # the facade's bookkeeping of _process for an accepted run
+        iv = self._intervals
+        d = np.diff(stamps, prepend=self._last_ns).tolist()
+        iv.extend(d)
+        self._interval_sum = sum(iv)
+        self._interval_max = max(iv)
+        self._last_ns = int(stamps[-1])
+        self._last_U = float(U[-1])
+        self._speed_jumps = 0
+        # _estimate
+        cfg, b, w = self._config, self.bounds, self.info.weights
+        with np.errstate(invalid="ignore", over="ignore"):
+            mag = np.abs(o)
+            ok = np.count_nonzero(mag <= self._out_bound, axis=1) == n_out
+            cl, lesp = o[:, 2:2 + n], o[:, 2 + 2 * n:]
+            cs = (_TWO_PI * lesp) * lesp
+            ct = cs - cl * alpha[:, None]
+            CT = _dots(ct, w)
+            s = np.matmul(self._power_rows, o[:, :, None])[:, :, 0]
+            CP = -(qdot[:, 0] * self.cbar * s[:, 0] + qdot[:, 2] * s[:, 1]
+                   + qdot[:, 1] * (s[:, 3] - self._arm * s[:, 2])) / U
+            valid = ok & (np.abs(CT) <= b.ct) & (np.abs(CP) <= b.cp)
+        rows = slice(i, j)
+        out.accepted[rows] = True
+        out.stamp_ns[rows] = stamps
+        sc = out.scalars
+        sc["t"][rows] = stamps * 1e-9
+        sc["speed"][rows] = U
+        sc["k"][rows] = k
+        sc["frequency"][rows] = frequency_hz(k, U, self.cbar)
+        out.status[rows] = np.where(valid, 0, _IMPLAUSIBLE)
+        v = np.flatnonzero(valid)
+        if not v.size:
+            return
+        r = i + v
+        CL, CM = o[v, 0], o[v, 1]
+        lesp_mag = mag[v, 2 + 2 * n:]
+        flags = lesp_mag > cfg.lesp_critical
+        qS = self._qS * U[v] * U[v]
+        CTv = CT[v]
+        CT_attached, loss = CTv, np.zeros(v.size)
+        if cfg.lesp_limited_suction:
+            lim = np.minimum(lesp_mag, cfg.lesp_critical)
+            CTv = _dots((_TWO_PI * lim) * lim - cl[v] * alpha[v, None], w)
+            loss = CT_attached - CTv
+        for name, col in (("CL", CL), ("CM", CM), ("lift", qS * CL),
+                          ("moment", qS * self.cbar * CM), ("CT", CTv), ("CS", _dots(cs[v], w)),
+                          ("CT_loss", loss), ("CP", CP[v]), ("thrust", qS * CTv),
+                          ("power", qS * U[v] * CP[v])):
+            sc[name][r] = col
+        sp = out.spans
+        sp["cl"][r] = cl[v]
+        sp["cm"][r] = o[v, 2 + n:2 + 2 * n]
+        sp["lesp"][r] = lesp[v]
+        sp["ct"][r] = ct[v]
+        sp["cs"][r] = cs[v]
+        sp["lesp_amplitude"][r] = st.lesp_amplitude
+        out.has_amplitude[r] = st.lesp_amplitude is not None
+        out.lev_flags[r] = flags
+        out.lev_warning[r] = np.count_nonzero(flags, axis=1) > 0
+
     def _gap_ns(self, U: float) -> int:
         """The stamp jump [ns] that resynchronises: ``max_gap``, else GAP_FACTOR x the largest
         of the last GAP_HISTORY intervals but at least GAP_FLOOR_CHORDS chord lengths of travel
@@ -574,6 +747,11 @@ def _status(bits: int) -> Status:
     if s is None:
         s = _STATUS[bits] = Status(bits)
     return s
+
+
+def _dots(a: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """``w.dot(row)`` of every row of ``a`` (the same BLAS dot per row)."""
+    return np.matmul(a[:, None, :], w[:, None])[:, 0, 0]
 
 
 def _scaled(v, cbar):

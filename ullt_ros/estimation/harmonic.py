@@ -154,6 +154,40 @@ class HarmonicTracker:
         self.fitted = ((v[0], v[1], v[2]), (v[3], v[4], v[5]))
         return y[:n_out], 0, k
 
+    @property
+    def status(self) -> int:
+        """The status bits ``step`` would answer with now (0: a fit is in use)."""
+        if self._Z is None or self._M is None:
+            return self._status or int(Status.WARMING_UP)
+        return self._status
+
+    @property
+    def steps_before_refit(self) -> int:
+        """Samples ``step`` can take before the one that refits (0 while the buffer is full:
+        the next sample thins it)."""
+        return min(self._refit_every - self._since_fit - 1, self._t.size - self._n)
+
+    def step_block(self, t: np.ndarray, q: np.ndarray, U: np.ndarray):
+        """``step`` of m samples (m <= ``steps_before_refit``, a fit in use: ``status`` 0):
+        (m, n_out + 6) rows of [outputs, fitted q, fitted dq/dt] and k (m,), with the same
+        floating-point operations per row as ``step``; ``fitted`` is the last row's."""
+        m = t.size
+        i = self._n
+        assert self.status == 0 and 0 < m <= self.steps_before_refit
+        self._t[i:i + m] = t
+        self._q[i:i + m] = q
+        self._u[i:i + m] = U
+        self._n = i + m
+        self._since_fit += m
+        om = self._omega
+        k = om * self.cbar / (2 * U)
+        e = np.exp(self._inh[None, :] * (om * (t - self._t_ref))[:, None])
+        y = np.matmul(self._M, e.view(float)[:, :, None])[:, :, 0]
+        assert self._Z is not None
+        v = y[-1, self._Z.shape[0]:].tolist()
+        self.fitted = ((v[0], v[1], v[2]), (v[3], v[4], v[5]))
+        return y, k
+
     def rates(self, t: float) -> tuple[float, float, float]:
         """dq/dt of the fitted kinematics at t (valid while locked)."""
         return self.kinematics(t)[1]
