@@ -103,7 +103,10 @@ def test_replay_reproduces_live_loads_bit_for_bit(full, live):
         pytest.fail(f"{len(differ)} of {len(common)} replayed loads differ from the live ones; "
                     f"first at {differ[0]}: fields {fields_equal(a, b, LOADS_FIELDS)}")
     live_loads = _loads(live.bag)
-    assert sum(live_loads[s].valid for s in common) > 2 * RATE
+    valid = sum(live_loads[s].valid for s in common)
+    assert valid > 2 * RATE
+    # most valid estimates came from the estimator's array path (push_block), not push
+    assert summary["vectorized_samples"] > 0.5 * valid
 
 
 def test_replay_rrd_verifies(full):

@@ -1,8 +1,6 @@
 """``LoadEstimator.push_block`` against ``push``: for streams with every kind of fault, the
 block path gives, row for row and bit for bit, what ``push`` of each sample in turn gives, and
 mostly as arrays (the point of it)."""
-import math
-
 import numpy as np
 import pytest
 
@@ -10,52 +8,7 @@ from ullt_ros import Wing
 from ullt_ros.estimation.block import ESTIMATE_SCALARS, ESTIMATE_SPANS, EstimateBlock, SampleBlock
 from ullt_ros.estimation.estimator import EstimatorConfig, LoadEstimator, RejectedSample
 from ullt_ros.estimation.sample import Sample
-
-U, CHORD = 0.1, 0.1
-NAN3 = (math.nan,) * 3
-
-
-def stream(n=2600, per=100, seed=3):
-    """Heave + pitch at k ~ 0.4, ``per`` samples a period with jitter, and faults: a spike,
-    NaN, a repeated and an out-of-order stamp, a forward stamp glitch, a speed outlier, a
-    real speed change, a sample about another pitch axis, rates out of bounds, a frequency
-    change, a pause that resynchronises."""
-    rng = np.random.default_rng(seed)
-    omega = 2 * 0.4 * U / CHORD
-    dt = 2 * math.pi / omega / per
-    t0 = 1_700_000_000 * 10**9
-    out, t, speed = [], 0.0, U
-    for i in range(n):
-        if i == 1800:
-            omega *= 1.3                               # a frequency change
-        if i == 2200:
-            t += 40 * dt                               # a pause: resync
-        t += dt * (1 + 0.2 * (rng.random() - 0.5))
-        if i == 1400:
-            speed = 0.12                               # a real change (not an outlier)
-        ph = omega * t
-        s = dict(stamp_ns=t0 + round(t * 1e9), heave=0.02 * math.cos(ph),
-                 pitch=0.05 * math.sin(ph), flap=0.0, speed=speed,
-                 rates=(-0.02 * omega * math.sin(ph), math.nan, math.nan), accels=NAN3,
-                 pivot=math.nan, frame_id="wing")
-        if i == 500:
-            s["heave"] = 0.05                          # a spike inside the bounds
-        if i == 600:
-            s["pitch"] = math.nan
-        if i == 700:
-            s["speed"] = 0.3                           # a speed outlier
-        if i == 800:
-            s["rates"] = (50.0, math.nan, math.nan)    # implausible rate
-        if i == 900:
-            s["pivot"] = 0.5                           # another pitch axis: repivoted
-        out.append(Sample(**s))
-        if i == 1000:
-            out.append(Sample(**s))                    # a repeated stamp
-        if i == 1100:
-            out.append(Sample(**dict(s, stamp_ns=s["stamp_ns"] - round(dt * 0.5e9))))
-        if i == 1200:
-            out.append(Sample(**dict(s, stamp_ns=s["stamp_ns"] + 10**12)))   # a glitch
-    return out
+from support.streams import CHORD, U, faulty_stream as stream
 
 
 def reference(est, samples):
@@ -120,7 +73,8 @@ def test_push_block_is_push_bit_for_bit(name):
     if name == "state_space":
         assert fast == 0                       # (no array path: every row through push)
     else:
-        assert fast > 0.6 * valid, (fast, valid)   # most of them evaluated as arrays
+        # most rows evaluated as arrays, warm-up and relock (no fit in use) included
+        assert fast > 0.8 * len(samples) > valid, (fast, valid)
     # the same state: the next sample gives the same estimate
     nxt = Sample(samples[-1].stamp_ns + 10**8, 0.0, 0.0, 0.0, U, frame_id="wing")
     ea, eb = a.push(nxt), b.push(nxt)

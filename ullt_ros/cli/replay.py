@@ -23,14 +23,14 @@ import yaml
 
 from ullt_ros.ros import params as P
 from ullt_ros.core.conventions import CONVENTIONS
+from ullt_ros.estimation.block import SampleBlock
 from ullt_ros.estimation.estimator import MODES, LoadEstimator, RejectedSample
-from ullt_ros.estimation.outputs import Status
 from ullt_ros.estimation.source import SourceLock
 from ullt_ros.formats.bag_reader import BagReadError, read_bag, reindex
 from ullt_ros.formats.figures import write_figures
 from ullt_ros.formats.messages import (JOINT_STATE_TYPE, KINEMATICS_TYPE, LOADS_TYPE, MODEL_TYPE,
-                                       joint_state_sample, kinematics_sample_cdr, model_bytes)
-from ullt_ros.pipeline import LoadsPipeline
+                                       joint_state_sample, kinematics_block_cdr,
+                                       kinematics_sample_cdr, loads_block_bytes, model_bytes)
 from ullt_ros.ros.diagnostics import rates_drift_message
 from ullt_ros.cli.solve import _Parser, _positive
 
@@ -68,33 +68,69 @@ def _params_from_file(path: str | None) -> dict:
     return values
 
 
-_IMPLAUSIBLE = int(Status.IMPLAUSIBLE)
-
-#: the result columns kept per sample (q0..q2: heave/cbar, pitch, flap) and the samples moved
-#: into their table at a time
+#: the result columns kept per sample (q0..q2: heave/cbar, pitch, flap)
 _COLUMNS = ("t", "CL", "CM", "CT", "CP", "lift", "moment", "speed", "status", "lev", "q0", "q1",
             "q2")
-_BLOCK = 4096
+#: messages decoded, estimated, serialized and handed to the output process at a time
+_BLOCK = 1024
 
 #: the stages of the replay loop that ``replay(stages=...)`` times, in order
 STAGES = ("decode", "estimate", "serialize", "results", "hand_off", "finalize")
 
 
+def _decoded(chunk, decode, use_js: bool):
+    """The samples of ``chunk`` (BagRecords): ([(indexes in chunk, SampleBlock)] in order, one
+    block per run of one frame_id; {index: reason} of the messages refused). WingKinematics of
+    one layout are decoded as arrays (``kinematics_block_cdr``), the others one by one."""
+    if not use_js:
+        try:
+            got = kinematics_block_cdr([r.data for r in chunk])
+        except Exception:                              # the first is garbage: one by one
+            got = None
+        if got is not None:
+            block, ok = got
+            return [(np.flatnonzero(ok), block)], {int(i): "bad_stamp"
+                                                    for i in np.flatnonzero(~ok)}
+    parts, bad = [], {}
+    run: list = []
+    idx: list = []
+    for i, rec in enumerate(chunk):
+        try:
+            sample = decode[rec.type_name](rec.data)
+        except RejectedSample as exc:
+            bad[i] = exc.reason
+            continue
+        except Exception:                             # undecodable bytes: count, go on
+            bad[i] = "undecodable"
+            continue
+        if run and sample.frame_id != run[0].frame_id:
+            parts.append((np.array(idx), SampleBlock.of(run)))
+            run, idx = [], []
+        run.append(sample)
+        idx.append(i)
+    if run:
+        parts.append((np.array(idx), SampleBlock.of(run)))
+    return parts, bad
+
+
 def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None,
            joint_states_topic=None, out_dir=None, rrd=True, bag=True, progress=None,
            stages: dict | None = None):
-    """Run ``records`` (``BagRecord``s) through the node's pipeline; returns (result dict of
+    """Run ``records`` (``BagRecord``s) through the node's estimator; returns (result dict of
     arrays, estimator). ``loop_seconds``: the loop; ``outputs_seconds``: finishing the bag
-    and the .rrd after it. ``stages``: a dict that receives the nanoseconds spent in each of
+    and the .rrd after it. The loop takes ``_BLOCK`` messages at a time: decoded as arrays,
+    estimated by ``LoadEstimator.push_block`` (bit for bit what the node's ``push`` of each
+    gives), serialized as one buffer of WingLoads per block and handed to the output process
+    as one record. ``stages``: a dict that receives the nanoseconds spent in each of
     ``STAGES`` over the samples used, and ``samples``: decode includes the time window and
-    source checks; results is storing the estimate in the result arrays; hand_off includes the
-    model message and, lossless, any wait for the output process (its start-up once its ring
-    is full, then its pace). Without outputs no message is made (serialize is then ~0)."""
+    source checks; results is storing the estimates in the result arrays; hand_off includes
+    the model message and, lossless, any wait for the output process (its start-up once its
+    ring is full, then its pace). Without outputs no message is made (serialize is then ~0).
+    ``vectorized``: the samples the estimator evaluated as arrays."""
 
     t_build = time.perf_counter()
     est = LoadEstimator(P.estimator_config(values))
     build_seconds = time.perf_counter() - t_build
-    pipe = LoadsPipeline(est, values["frame_id"], wrench=None)     # (it writes no wrench)
     kin = [r for r in records if r.type_name == KINEMATICS_TYPE
            and (kinematics_topic is None or r.topic == kinematics_topic)]
     use_js = not kin or joint_states_topic is not None
@@ -122,75 +158,95 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
         model_id = outputs.add_topic("/loads_node/model", MODEL_TYPE)
     n = len(kin)
     n_st = est.n_st
-    # the scalars of each estimate, a tuple per sample (cheaper than numpy item assignment),
-    # moved into one table every _BLOCK samples
+    mode = est.config.mode
     table = np.full((n, len(_COLUMNS)), np.nan)
-    rows: list[tuple] = []
     lesp = np.full((n, n_st), np.nan)
     rejected: dict = {}
     drifting: dict = {}                           # channel -> samples its given rates drifted
     source = SourceLock(values["input_sources"])
     t0 = None
     used = 0
-    last_report = time.monotonic()
+    vectorized = 0
     clock = time.perf_counter_ns if stages is not None else None
     ns = dict.fromkeys(STAGES, 0)
     c0 = c1 = c2 = c3 = c4 = 0
+    log_ns = np.array([r.log_time_ns for r in kin], dtype=np.int64)
     t_loop = time.perf_counter()
-    for i, rec in enumerate(kin):
-        try:
-            if clock is not None:
-                c0 = clock()
-            sample = decode[rec.type_name](rec.data)
+    for b0 in range(0, n, _BLOCK):
+        chunk = kin[b0:b0 + _BLOCK]
+        arrived = log_ns[b0:b0 + _BLOCK]
+        if clock is not None:
+            c0 = clock()
+        parts, bad = _decoded(chunk, decode, use_js)
+        for reason in bad.values():
+            rejected[reason] = rejected.get(reason, 0) + 1
+        for part, (idx, block) in enumerate(parts):
+            if clock is not None and part:
+                c0 = clock()              # (the chunk's decode is in the first part's)
             if t0 is None:
-                t0 = sample.stamp_ns
-            rel = (sample.stamp_ns - t0) * 1e-9
-            if (start is not None and rel < start) or (end is not None and rel > end):
+                t0 = int(block.stamp_ns[0])
+            rel = (block.stamp_ns - t0) * 1e-9
+            inside = np.ones(len(block), dtype=bool)
+            if start is not None:
+                inside &= ~(rel < start)
+            if end is not None:
+                inside &= ~(rel > end)
+            if not inside.all():
+                block, idx = block.select(inside), idx[inside]
+            ok = source.check_block(block.frame_id, arrived[idx] * 1e-9)   # arrival times
+            if not ok.all():
+                rejected["other_source"] = rejected.get("other_source", 0) + int((~ok).sum())
+                block, idx = block.select(ok), idx[ok]
+            if not len(block):
                 continue
-            source.check(sample, rec.log_time_ns * 1e-9)     # as the node: arrival times
             if clock is not None:
                 c1 = clock()
-            estimate = est.push(sample)
+            eb = est.push_block(block)
+            vectorized += eb.vectorized
             if clock is not None:
                 c2 = clock()
-            # (= pipe.process(sample)); no output: no message to make
-            loads = pipe.serialize(estimate, sample).loads if outputs is not None else b""
+            for reason in eb.reasons.values():
+                rejected[reason] = rejected.get(reason, 0) + 1
+            for channels in eb.drifting.values():
+                for channel in channels:
+                    drifting[channel] = drifting.get(channel, 0) + 1
+            frame = block.frame_id or values["frame_id"]
+            # (= the pipeline's WingLoads of each estimate); no output: no message to make
+            runs = list(loads_block_bytes(eb, frame, mode)) if outputs is not None else []
             if clock is not None:
                 c3 = clock()
-        except RejectedSample as exc:
-            rejected[exc.reason] = rejected.get(exc.reason, 0) + 1
-            continue
-        except Exception:                         # undecodable bytes: count, go on
-            rejected["undecodable"] = rejected.get("undecodable", 0) + 1
-            continue
-        e = estimate
-        if e.status & _IMPLAUSIBLE:
-            for channel in est.rates_drifting:
-                drifting[channel] = drifting.get(channel, 0) + 1
-        j = used
-        used += 1
-        rows.append((e.t, e.CL, e.CM, e.CT, e.CP, e.lift, e.moment, e.speed, e.status,
-                     e.lev_warning, sample.heave / est.cbar, sample.pitch, sample.flap))
-        lesp[j] = e.lesp
-        if len(rows) == _BLOCK:
-            table[used - _BLOCK:used] = rows
-            rows.clear()
-        if clock is not None:
-            c4 = clock()
-        if outputs is not None:
-            if j == 0:                            # the model first
-                outputs.write(model_id, model_bytes(est.info, rec.log_time_ns,
-                                                    values["frame_id"]), rec.log_time_ns, flags)
-            outputs.write(loads_id, loads, rec.log_time_ns, flags)
-        if clock is not None:
-            ns["decode"] += c1 - c0
-            ns["estimate"] += c2 - c1
-            ns["serialize"] += c3 - c2
-            ns["results"] += c4 - c3
-            ns["hand_off"] += clock() - c4
-        if progress is not None and (i & 1023) == 0 and time.monotonic() - last_report > 0.2:
-            last_report = time.monotonic()
-            progress(i + 1, n)
+            r = np.flatnonzero(eb.accepted)
+            m = r.size
+            j = used
+            sc = eb.scalars
+            rows = table[j:j + m]
+            for c, name in enumerate(("t", "CL", "CM", "CT", "CP", "lift", "moment", "speed")):
+                rows[:, c] = sc[name][r]
+            rows[:, 8] = eb.status[r]
+            rows[:, 9] = eb.lev_warning[r]
+            rows[:, 10] = block.heave[r] / est.cbar
+            rows[:, 11] = block.pitch[r]
+            rows[:, 12] = block.flap[r]
+            lesp[j:j + m] = eb.spans["lesp"][r]
+            used += m
+            if clock is not None:
+                c4 = clock()
+            if outputs is not None and m:
+                times = arrived[idx]
+                if j == 0:                            # the model first
+                    outputs.write(model_id, model_bytes(est.info, int(times[r[0]]),
+                                                        values["frame_id"]),
+                                  int(times[r[0]]), flags)
+                for rr, data, size in runs:
+                    outputs.write_batch(loads_id, data, size, times[rr], flags)
+            if clock is not None:
+                ns["decode"] += c1 - c0
+                ns["estimate"] += c2 - c1
+                ns["serialize"] += c3 - c2
+                ns["results"] += c4 - c3
+                ns["hand_off"] += clock() - c4
+        if progress is not None:
+            progress(min(b0 + _BLOCK, n), n)
     loop_seconds = time.perf_counter() - t_loop
     if progress is not None:
         progress(n, n)
@@ -200,15 +256,13 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
     if stages is not None:
         ns["finalize"] = round(outputs_seconds * 1e9)
         stages.update(ns, samples=used)
-    if rows:
-        table[used - len(rows):used] = rows
     col = dict(zip(_COLUMNS, table[:used].T.copy()))
     q = np.column_stack([col.pop("q0"), col.pop("q1"), col.pop("q2")])
     col.update(lev=col["lev"].astype(bool), status=col["status"].astype(np.int32))
     result = dict(col, lesp=lesp[:used], q=q, rejected=rejected, rates_drifting=drifting,
                   input_messages=n, source="JointState" if use_js else "WingKinematics",
                   model_build_seconds=build_seconds, loop_seconds=loop_seconds,
-                  outputs_seconds=outputs_seconds,
+                  outputs_seconds=outputs_seconds, vectorized=vectorized,
                   bag_error=(closed.bag_error or closed.error) if closed is not None and bag
                   else "",
                   rrd_error=(closed.rerun_error or closed.error) if closed is not None and rrd
@@ -434,6 +488,7 @@ def main(argv=None) -> int:
     s["model_build_seconds"] = res["model_build_seconds"]
     loop = res["loop_seconds"]
     s["samples_per_second"] = s["samples"] / loop if loop > 0 else math.nan
+    s["vectorized_samples"] = res["vectorized"]
     s["read_problems"] = problems
     s["output_dir"] = out_dir
     if res["bag_error"]:

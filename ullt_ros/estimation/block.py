@@ -64,6 +64,14 @@ class SampleBlock:
                    col(lambda s: math.nan if s.pivot is None else s.pivot),
                    samples[0].frame_id if samples else "", list(samples))
 
+    def select(self, rows) -> "SampleBlock":
+        """The block of ``rows`` (indexes or a mask) only."""
+        samples = None if self.samples is None else \
+            [self.samples[i] for i in np.arange(len(self))[rows]]
+        return SampleBlock(self.stamp_ns[rows], self.heave[rows], self.pitch[rows],
+                           self.flap[rows], self.speed[rows], self.rates[rows],
+                           self.accels[rows], self.pivot[rows], self.frame_id, samples)
+
     def sample(self, i: int) -> Sample:
         """Row ``i`` as a ``Sample`` (Python floats: what a decoder of the message gives)."""
         if self.samples is not None:

@@ -443,7 +443,7 @@ class LoadEstimator:
         assert isinstance(st, HarmonicTracker)
         last = self._last_ns
         iv = self._intervals
-        if (st.status or self._pending is not None or last is None or self._resyncing
+        if (st.status & _RESYNC or self._pending is not None or last is None
                 or (self._max_gap_ns is None and len(iv) < GAP_MIN_INTERVALS)):
             return 0
         end = min(len(block), i + st.steps_before_refit)
@@ -482,9 +482,6 @@ class LoadEstimator:
         U = screen["U"][i:j]
         t = (stamps - self._t0_ns) * 1e-9
         y, k = st.step_block(t, screen["q"][i:j], U)
-        n, n_out = self.n_st, 2 + 3 * self.n_st
-        o = y[:, :n_out]
-        alpha, qdot = y[:, n_out + 1], y[:, n_out + 3:]
         # the facade's bookkeeping of _process for an accepted run
         iv = self._intervals
         d = np.diff(stamps, prepend=self._last_ns).tolist()
@@ -494,7 +491,21 @@ class LoadEstimator:
         self._last_ns = int(stamps[-1])
         self._last_U = float(U[-1])
         self._speed_jumps = 0
+        rows = slice(i, j)
+        out.accepted[rows] = True
+        out.stamp_ns[rows] = stamps
+        sc = out.scalars
+        sc["t"][rows] = stamps * 1e-9
+        sc["speed"][rows] = U
+        sc["k"][rows] = k
+        sc["frequency"][rows] = frequency_hz(k, U, self.cbar)
+        if y is None:                                # no fit in use: every row says why
+            out.status[rows] = st.status | (_RESYNC if self._resyncing else 0)
+            return
         # _estimate
+        n, n_out = self.n_st, 2 + 3 * self.n_st
+        o = y[:, :n_out]
+        alpha, qdot = y[:, n_out + 1], y[:, n_out + 3:]
         cfg, b, w = self._config, self.bounds, self.info.weights
         with np.errstate(invalid="ignore", over="ignore"):
             mag = np.abs(o)
@@ -507,16 +518,12 @@ class LoadEstimator:
             CP = -(qdot[:, 0] * self.cbar * s[:, 0] + qdot[:, 2] * s[:, 1]
                    + qdot[:, 1] * (s[:, 3] - self._arm * s[:, 2])) / U
             valid = ok & (np.abs(CT) <= b.ct) & (np.abs(CP) <= b.cp)
-        rows = slice(i, j)
-        out.accepted[rows] = True
-        out.stamp_ns[rows] = stamps
-        sc = out.scalars
-        sc["t"][rows] = stamps * 1e-9
-        sc["speed"][rows] = U
-        sc["k"][rows] = k
-        sc["frequency"][rows] = frequency_hz(k, U, self.cbar)
-        out.status[rows] = np.where(valid, 0, _IMPLAUSIBLE)
+        status = np.where(valid, 0, _IMPLAUSIBLE)
         v = np.flatnonzero(valid)
+        if self._resyncing:                          # RESYNC until the first valid estimate
+            status[:v[0] if v.size else j - i] |= _RESYNC
+            self._resyncing = not v.size
+        out.status[rows] = status
         if not v.size:
             return
         r = i + v

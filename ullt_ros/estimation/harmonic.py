@@ -168,19 +168,22 @@ class HarmonicTracker:
         return min(self._refit_every - self._since_fit - 1, self._t.size - self._n)
 
     def step_block(self, t: np.ndarray, q: np.ndarray, U: np.ndarray):
-        """``step`` of m samples (m <= ``steps_before_refit``, a fit in use: ``status`` 0):
-        (m, n_out + 6) rows of [outputs, fitted q, fitted dq/dt] and k (m,), with the same
-        floating-point operations per row as ``step``; ``fitted`` is the last row's."""
+        """``step`` of m samples (m <= ``steps_before_refit``): (y, k (m,)) with the same
+        floating-point operations per row as ``step``; y: (m, n_out + 6) rows of [outputs,
+        fitted q, fitted dq/dt] if a fit is in use (``status`` 0; ``fitted`` is then the last
+        row's), else None (every row answered with ``status``)."""
         m = t.size
         i = self._n
-        assert self.status == 0 and 0 < m <= self.steps_before_refit
+        assert 0 < m <= self.steps_before_refit
         self._t[i:i + m] = t
         self._q[i:i + m] = q
         self._u[i:i + m] = U
         self._n = i + m
         self._since_fit += m
         om = self._omega
-        k = om * self.cbar / (2 * U)
+        k = om * self.cbar / (2 * U) if om == om else np.full(m, math.nan)
+        if self.status:
+            return None, k
         e = np.exp(self._inh[None, :] * (om * (t - self._t_ref))[:, None])
         y = np.matmul(self._M, e.view(float)[:, :, None])[:, :, 0]
         assert self._Z is not None

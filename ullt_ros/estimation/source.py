@@ -24,6 +24,8 @@ info), so a source is told by what the samples carry:
 """
 from __future__ import annotations
 
+import numpy as np
+
 from ullt_ros.estimation.sample import RejectedSample, Sample
 
 __all__ = ["SourceLock", "POLICIES", "RELEASE_AFTER"]
@@ -60,7 +62,28 @@ class SourceLock:
         monotonic) is not the locked source's; otherwise note it."""
         if self.policy == "all":
             return
-        frame = sample.frame_id
+        self._check(sample.frame_id, now)
+
+    def check_block(self, frame_id: str, now) -> np.ndarray:
+        """``check`` of consecutive samples of one ``frame_id`` that arrived at ``now`` (n,)
+        [s]: the mask of those used (the others are rejected as ``check`` would)."""
+        n = len(now)
+        ok = np.ones(n, dtype=bool)
+        if self.policy == "all" or not n:
+            return ok
+        if self.frame_id is None or frame_id == self.frame_id:    # the source's own: only
+            self.frame_id = frame_id                               # its arrivals are noted
+            self._since.clear()
+            self._last = float(now[-1])
+            return ok
+        for i, t in enumerate(np.asarray(now, dtype=float).tolist()):
+            try:
+                self._check(frame_id, t)
+            except RejectedSample:
+                ok[i] = False
+        return ok
+
+    def _check(self, frame: str, now: float) -> None:
         gap = 0.0 if self._last is None else now - self._last
         self._last = now
         if gap >= self.release_after and self._since:   # no input at all (a stall): says

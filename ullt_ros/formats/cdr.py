@@ -14,8 +14,8 @@ import struct
 import numpy as np
 
 __all__ = ["Kinematics", "decode_kinematics", "decode_kinematics_fields", "encode_loads",
-           "encode_wrench", "encode_model", "header_stamp", "restamped", "LOADS_SCALARS",
-           "LOADS_ARRAYS"]
+           "encode_loads_block", "encode_wrench", "encode_model", "header_stamp", "restamped",
+           "LOADS_SCALARS", "LOADS_ARRAYS"]
 
 _ENCAPSULATION = b"\x00\x01\x00\x00"         # CDR little endian, no options
 _F8, _U8 = np.dtype("<f8"), np.dtype(np.uint8)
@@ -195,6 +195,45 @@ def encode_loads(sec: int, nanosec: int, frame_id: str, *, mode: int, scalars, a
     buf[lay.lev] = 1 if lev_warning else 0
     _STATUS_VALID.pack_into(buf, lay.status, status, 1 if valid else 0)
     return bytes(buf)
+
+
+def encode_loads_block(stamp_ns, frame_id: str, *, mode: int, scalars, arrays, lev_flags,
+                       lev_warning, status, valid) -> tuple[bytes, int]:
+    """``encode_loads`` of m messages of one layout at once: (the m messages back to back,
+    the size of each). ``stamp_ns`` (m,) int [ns]; ``scalars`` (m, 12) in the order of
+    ``LOADS_SCALARS``; ``arrays`` six (m, n_i) float arrays in the order of ``LOADS_ARRAYS``;
+    ``lev_flags`` (m, n_f) bool; ``lev_warning``, ``status``, ``valid`` (m,). Each message is
+    byte for byte what ``encode_loads`` gives for its row."""
+    stamp_ns = np.asarray(stamp_ns, dtype=np.int64)
+    m = stamp_ns.size
+    lev_flags = np.asarray(lev_flags, dtype=bool).reshape(m, -1)
+    key = (frame_id, tuple([int(a.shape[1]) for a in arrays]), int(lev_flags.shape[1]))
+    lay = _LAYOUTS.get(key)
+    if lay is None:
+        if len(_LAYOUTS) > 256:
+            _LAYOUTS.clear()
+        lay = _LAYOUTS[key] = _LoadsLayout(frame_id, key[1], key[2])
+    size = len(lay.template)
+    buf = np.tile(np.frombuffer(lay.template, _U8), (m, 1))
+
+    def put(off: int, values: np.ndarray) -> None:
+        v = np.ascontiguousarray(values)
+        buf[:, off:off + v.itemsize * (v.size // m if m else 0)] = v.view(_U8).reshape(m, -1)
+    sec, nsec = np.divmod(stamp_ns, 1_000_000_000)
+    if m and not (-2**31 <= sec.min() and sec.max() < 2**31):
+        raise ValueError("a stamp beyond the int32 seconds of builtin_interfaces/Time")
+    put(lay.head, np.column_stack([sec.astype("<i4"), nsec.astype("<i4")]))
+    buf[:, lay.mode] = mode
+    put(lay.scalars, np.asarray(scalars, dtype="<f8").reshape(m, len(LOADS_SCALARS)))
+    for a, (off, n) in zip(arrays, zip(lay.arrays, key[1])):
+        if n:
+            put(off, np.asarray(a, dtype="<f8"))
+    if key[2]:
+        buf[:, lay.flags:lay.flags + key[2]] = lev_flags
+    buf[:, lay.lev] = np.asarray(lev_warning, dtype=bool)
+    put(lay.status, np.asarray(status, dtype="<u2").reshape(m, 1))
+    buf[:, lay.status + 2] = np.asarray(valid, dtype=bool)
+    return buf.tobytes(), size
 
 
 def encode_model(sec: int, nanosec: int, frame_id: str, *, mode: int, planform: str,

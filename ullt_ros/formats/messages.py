@@ -13,11 +13,13 @@ import numpy as np
 
 from ullt_ros.estimation.estimator import LoadEstimate, ModelInfo
 from ullt_ros.estimation.sample import NS_PER_S, RejectedSample, Sample, stamp_ns
+from ullt_ros.estimation.block import EstimateBlock, SampleBlock
 from ullt_ros.formats.cdr import (LOADS_ARRAYS, LOADS_SCALARS, decode_kinematics_fields,
-                                  encode_loads, encode_model)
+                                  encode_loads, encode_loads_block, encode_model)
 
-__all__ = ["kinematics_sample", "kinematics_sample_cdr", "joint_state_sample", "loads_bytes",
-           "invalid_loads_bytes", "model_bytes", "MODE_CODES", "KINEMATICS_TYPE",
+__all__ = ["kinematics_sample", "kinematics_sample_cdr",
+           "kinematics_block_cdr", "joint_state_sample", "loads_bytes",
+           "loads_block_bytes", "invalid_loads_bytes", "model_bytes", "MODE_CODES", "KINEMATICS_TYPE",
            "JOINT_STATE_TYPE", "LOADS_TYPE", "MODEL_TYPE", "WRENCH_TYPE", "BOOL_TYPE",
            "DIAGNOSTICS_TYPE"]
 
@@ -49,6 +51,38 @@ def kinematics_sample_cdr(data: bytes) -> Sample:
                        pivot) = decode_kinematics_fields(data)
     return Sample(stamp_ns(sec, nsec), heave, pitch, flap, speed, (hr, pr, fr), (ha, pa, fa),
                   pivot, frame)
+
+
+def kinematics_block_cdr(datas: list) -> tuple[SampleBlock, np.ndarray] | None:
+    """``kinematics_sample_cdr`` of many serialized WingKinematics at once: (the block of
+    the samples, the mask of the messages in it: False for a stamp whose nanosec is not below
+    1e9, refused as ``bad_stamp``). None unless every message has the first one's length,
+    encapsulation and frame_id (then decode them one by one)."""
+    if not datas:
+        return None
+    first = datas[0]
+    frame = decode_kinematics_fields(first)[2]                      # (raises for garbage)
+    size = len(first)
+    if any(len(d) != size for d in datas):
+        return None
+    a = np.frombuffer(b"".join(datas), np.uint8).reshape(len(datas), size)
+    end = 16 + int.from_bytes(first[12:16], "little")               # the frame_id's end
+    if not (a[:, :4] == a[0, :4]).all() or not (a[:, 12:end] == a[0, 12:end]).all():
+        return None
+    pos = 4 + ((end - 4 + 7) & ~7)
+    if pos + 88 > size:
+        return None
+
+    def col(off: int, dtype: str, k: int = 1) -> np.ndarray:
+        return np.ascontiguousarray(a[:, off:off + 8 * k if dtype == "<f8" else off + 4]
+                                    ).view(dtype).reshape(len(datas), -1)
+    nanosec = col(8, "<u4")[:, 0].astype(np.int64)
+    ok = nanosec < NS_PER_S
+    v = col(pos, "<f8", 11)[ok]
+    stamps = col(4, "<i4")[:, 0].astype(np.int64)[ok] * NS_PER_S + nanosec[ok]
+    block = SampleBlock(stamps, v[:, 1].copy(), v[:, 2].copy(), v[:, 3].copy(), v[:, 0].copy(),
+                        v[:, 4:7].copy(), v[:, 7:10].copy(), v[:, 10].copy(), frame)
+    return block, ok
 
 
 def joint_state_sample(msg, joints: tuple[str, str, str]) -> Sample:
@@ -92,6 +126,35 @@ def loads_bytes(e: LoadEstimate, frame_id: str) -> bytes:
     return encode_loads(sec, nsec, frame_id, mode=MODE_CODES[e.info.mode], scalars=scalars,
                         arrays=arrays, lev_flags=e.lev_flags, lev_warning=e.lev_warning,
                         status=int(e.status), valid=e.valid)
+
+
+#: the ``LoadEstimate`` names of the WingLoads scalars (``LOADS_SCALARS``), in order
+_ESTIMATE_OF_SCALAR = ("CL", "CM", "CT", "CS", "CT_loss", "CP", "lift", "moment", "thrust",
+                       "power", "speed", "k")
+_ESTIMATE_OF_ARRAY = ("cl", "cm", "lesp", "ct", "cs", "lesp_amplitude")
+
+
+def loads_block_bytes(b: EstimateBlock, frame_id: str, mode: str):
+    """The WingLoads of the accepted rows of ``b``: (rows, the messages back to back, the
+    size of each) per run of rows of one message layout (a valid harmonic estimate carries
+    its LESP amplitude, the others an empty one); each message is what ``loads_bytes`` of the
+    row's estimate gives."""
+    rows = np.flatnonzero(b.accepted)
+    if not rows.size:
+        return
+    amp = b.has_amplitude[rows]
+    cuts = np.flatnonzero(amp[1:] != amp[:-1]) + 1
+    code = MODE_CODES[mode]
+    for r in np.split(rows, cuts):
+        arrays = [b.spans[k][r] for k in _ESTIMATE_OF_ARRAY]
+        if not b.has_amplitude[r[0]]:
+            arrays[-1] = arrays[-1][:, :0]
+        data, size = encode_loads_block(
+            b.stamp_ns[r], frame_id, mode=code,
+            scalars=np.column_stack([b.scalars[k][r] for k in _ESTIMATE_OF_SCALAR]),
+            arrays=arrays, lev_flags=b.lev_flags[r], lev_warning=b.lev_warning[r],
+            status=b.status[r], valid=b.status[r] == 0)
+        yield r, data, size
 
 
 def invalid_loads_bytes(stamp: int, frame_id: str, status: int, mode: str) -> bytes:
