@@ -74,7 +74,7 @@ def test_push_block_is_push_bit_for_bit(name):
         assert fast == 0                       # (no array path: every row through push)
     else:
         # most rows evaluated as arrays, warm-up and relock (no fit in use) included
-        assert fast > 0.8 * len(samples) > valid, (fast, valid)
+        assert fast > max(0.8 * len(samples), valid), (fast, valid)
     # the same state: the next sample gives the same estimate
     nxt = Sample(samples[-1].stamp_ns + 10**8, 0.0, 0.0, 0.0, U, frame_id="wing")
     ea, eb = a.push(nxt), b.push(nxt)

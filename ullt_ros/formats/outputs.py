@@ -15,6 +15,11 @@ inherits the ring's memory and the commit pipe as file descriptors. It runs at a
 priority (nice 10, SCHED_BATCH on Linux): it never preempts the node, and under CPU
 contention it is the one that falls behind.
 
+Replay writes its loads in batches (``write_batch``: messages of one size back to back, one
+ring record for up to half the ring), which the process records with ``BagWriter.write_many``
+and decodes for Rerun as columns of the buffer itself (``RerunLog.log_loads_block``): the
+per-message costs of both sides are paid once a batch.
+
 Overload is explicit: ``write`` never waits; when the ring is full the message is dropped and
 counted (``dropped_bag``, ``dropped_rerun``). ``lossless=True`` (replay) waits for room
 instead. Shutdown: ``close`` queues a CLOSE record; the process writes everything before it,
@@ -32,6 +37,7 @@ import math
 import os
 import select
 import signal
+import struct
 import subprocess
 import sys
 import threading
@@ -39,14 +45,18 @@ import time
 from collections import Counter
 from dataclasses import asdict, dataclass, field
 
+import numpy as np
+
 from ullt_ros.formats import allocator
-from ullt_ros.formats.ring import Ring, create_memory
+from ullt_ros.formats.ring import HEADER, Ring, create_memory
 
 __all__ = ["Outputs", "OutputStatus", "RerunConfig", "StageTimes", "BAG", "RERUN",
            "RING_BYTES", "OUTPUT_PROCESS_ENV", "serve"]
 
 BAG, RERUN = 1, 2                        # record flags
-_MESSAGE, _TOPIC, _CLOSE = 1, 2, 3       # record kinds
+_MESSAGE, _TOPIC, _CLOSE, _BATCH = 1, 2, 3, 4   # record kinds
+#: a _BATCH payload: u32 count, u32 size, then count x i64 log times, then count x size bytes
+_BATCH_HEAD = struct.Struct("<II")
 RING_BYTES = 16 * 1024 * 1024            # 8 s of 1 kHz loads + kinematics + wrench
 COMMIT_PERIOD = 0.02                     # s between commits while messages flow
 NICE = 10                                # the output process yields the CPU to the node
@@ -140,6 +150,46 @@ class Outputs:
                 self.dropped_rerun += 1
             return False
 
+    def write_batch(self, topic: int, data, size: int, times_ns, flags: int) -> bool:
+        """Queue ``len(times_ns)`` messages of ``size`` bytes each, back to back in the
+        bytes-like ``data``, with their log times ``times_ns`` (int64 ns): what ``write`` of
+        each does, as one ring record (or one a half ring of them, for a larger batch). False
+        if dropped: without ``lossless``, the whole batch when the ring has no room for it
+        (counted, like ``write``'s, in ``dropped_bag`` / ``dropped_rerun``, one a message)."""
+        times = np.ascontiguousarray(times_ns, dtype=np.int64).reshape(-1)
+        count = len(times)
+        view = memoryview(data).cast("B")
+        if size <= 0 or len(view) < count * size:
+            raise ValueError(f"write_batch: {len(view)} bytes for {count} messages of {size}")
+        if count == 0:
+            return True
+        per = max(1, (self.ring.capacity // 2 - HEADER.size - _BATCH_HEAD.size) // (size + 8))
+        spans = [(i, min(count, i + per)) for i in range(0, count, per)]
+        with self._lock:
+            if not self.lossless and not self.ring.fits(
+                    [_BATCH_HEAD.size + (j - i) * (size + 8) for i, j in spans]):
+                self._dropped(flags, count)
+                return False
+            ok = True
+            for i, j in spans:
+                parts = (_BATCH_HEAD.pack(j - i, size), times[i:j], view[i * size:j * size])
+                t = int(times[i])
+                if self.ring.put_parts(_BATCH, flags, topic, t, parts) or (
+                        self.lossless and self._wait_put_parts(_BATCH, flags, topic, t, parts)):
+                    if self.ring.head - self._committed >= _COMMIT_BYTES \
+                            or time.monotonic_ns() - self._last_commit >= self._commit_ns:
+                        self._flush()
+                else:
+                    self._dropped(flags, j - i)
+                    ok = False
+            return ok
+
+    def _dropped(self, flags: int, count: int) -> None:
+        if flags & BAG:
+            self.dropped_bag += count
+        if flags & RERUN:
+            self.dropped_rerun += count
+
     def flush(self) -> None:
         """Publish what was queued to the output process (cheap; also called by ``write``)."""
         with self._lock:
@@ -163,6 +213,19 @@ class Outputs:
             if self.ring.put(kind, flags, topic, time_ns, data):
                 return True
             if len(data) + 32 > self.ring.capacity // 2:
+                return False             # may never fit
+            time.sleep(0.0005)
+            self._flush()
+        return False
+
+    def _wait_put_parts(self, kind, flags, topic, time_ns, parts) -> bool:
+        """(with the lock held) ``_wait_put`` of a record in parts (``Ring.put_parts``)."""
+        self._flush()
+        length = sum(memoryview(p).nbytes for p in parts)
+        while self.alive() and not self._closed:
+            if self.ring.put_parts(kind, flags, topic, time_ns, parts):
+                return True
+            if length + 32 > self.ring.capacity // 2:
                 return False             # may never fit
             time.sleep(0.0005)
             self._flush()
@@ -344,6 +407,8 @@ class _Server:
                 elif type_name.endswith("/WingModel"):
                     self._to_rerun()
                     self._guard_rerun(self.rerun.log_model, rec.data)
+        elif rec.kind == _BATCH:
+            self._batch(rec)
         elif rec.kind == _TOPIC:
             d = json.loads(rec.data)
             self.topics[rec.topic] = (d["name"], d["type"])
@@ -352,6 +417,24 @@ class _Server:
         elif rec.kind == _CLOSE:
             return False
         return True
+
+    def _batch(self, rec) -> None:
+        """A batch record: messages of one size, back to back (``Outputs.write_batch``)."""
+        count, size = _BATCH_HEAD.unpack_from(rec.data, 0)
+        at = _BATCH_HEAD.size + 8 * count
+        times = np.frombuffer(rec.data, "<i8", count, _BATCH_HEAD.size)
+        body = memoryview(rec.data)[at:at + count * size]
+        name, type_name = self.topics.get(rec.topic, ("", ""))
+        if rec.flags & BAG and self.bag is not None:
+            self.bag.write_many(name, body, size, times)
+        if rec.flags & RERUN and self.rerun is not None:
+            if type_name.endswith("/WingLoads"):
+                self._to_rerun()                  # the single messages before it first
+                self._guard_rerun(self.rerun.log_loads_block, body, size)
+            elif type_name.endswith("/WingModel"):
+                self._to_rerun()
+                for i in range(count):
+                    self._guard_rerun(self.rerun.log_model, bytes(body[i * size:(i + 1) * size]))
 
     def _guard_rerun(self, fn, *args) -> None:
         try:
@@ -431,7 +514,7 @@ def serve(mem_fd: int, commit_fd: int, config: dict) -> int:
             n += 1
             if not running:
                 break
-            if n % 256 == 0:
+            if n % 256 == 0 or rec.kind == _BATCH:
                 ring.release()
                 server.tick()
         ring.release()

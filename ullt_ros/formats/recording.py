@@ -25,6 +25,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 
 __all__ = ["message_definition", "type_description_hash", "qos_profile", "qos_profiles",
            "qos_profiles_yaml", "metadata_yaml", "BagWriter", "RELIABLE_QOS", "SENSOR_QOS"]
@@ -218,6 +219,133 @@ def metadata_yaml(topics, files, ros_distro: str = "jazzy") -> str:
     return "\n".join(lines)
 
 
+def _message_dtype(size: int) -> np.dtype:
+    """An MCAP Message record with ``size`` bytes of data, as mcap's ``Message.write`` packs
+    it: opcode 0x05, u64 record length, u16 channel, u32 sequence, u64 log and publish time."""
+    return np.dtype([("op", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
+                     ("log_time", "<u8"), ("publish_time", "<u8"), ("data", "u1", (size,))])
+
+
+def _mcap_internals(writer):
+    """The private state of an mcap 1.6.0 ``Writer`` that ``Writer.add_message`` and its
+    ``ChunkBuilder.add_message`` update, or None if this writer does not have all of it
+    (another mcap version, or no chunking: the caller then writes message by message).
+    The one place that reaches inside mcap (name-mangled attributes of ``mcap.writer``)::
+
+        statistics      Writer.__statistics: message_count, channel_message_counts,
+                        message_start_time, message_end_time
+        builder         Writer.__chunk_builder: message_start_time, message_end_time,
+                        message_indices {channel: MessageIndex}, num_messages,
+                        record_writer._buffer (the chunk's records, a BytesIO)
+        chunk_size      Writer.__chunk_size
+        maybe_finalize  Writer.__maybe_finalize_chunk (called after each add_message)
+
+    and a ``mcap.records.MessageIndex`` subclass that writes its records at once
+    (``__finalize_chunk`` writes each message index with ``index.write(record_builder)``).
+    """
+    if not _FAST_BAG:
+        return None
+    try:
+        from mcap.data_stream import RecordBuilder
+        from mcap.opcode import Opcode
+        from mcap.records import MessageIndex
+        stats = writer._Writer__statistics
+        builder = writer._Writer__chunk_builder
+        chunk_size = writer._Writer__chunk_size
+        maybe_finalize = writer._Writer__maybe_finalize_chunk
+        for obj, names in ((stats, ("message_count", "channel_message_counts",
+                                    "message_start_time", "message_end_time")),
+                           (builder, ("message_start_time", "message_end_time",
+                                      "message_indices", "num_messages", "record_writer"))):
+            for attr in names:
+                getattr(obj, attr)
+        buffer = builder.record_writer._buffer
+        for attr in ("start_record", "write2", "write4", "write", "finish_record"):
+            getattr(RecordBuilder, attr)
+        if not (callable(buffer.tell) and callable(buffer.write) and callable(maybe_finalize)
+                and isinstance(chunk_size, int) and isinstance(builder.message_indices, dict)):
+            return None
+    except (AttributeError, ImportError):
+        return None
+    return stats, builder, chunk_size, maybe_finalize, _bulk_index(MessageIndex, Opcode)
+
+
+_BULK_INDEX: list = []
+
+
+def _bulk_index(message_index, opcode):
+    """mcap's ``MessageIndex`` whose ``write`` packs its (log_time, offset) records with numpy
+    in one write: the bytes of ``MessageIndex.write``, without its two calls a message."""
+    if not _BULK_INDEX:
+        class BulkMessageIndex(message_index):
+            def write(self, stream):
+                stream.start_record(opcode.MESSAGE_INDEX)
+                stream.write2(self.channel_id)
+                stream.write4(len(self.records) * 16)
+                stream.write(np.array(self.records, dtype="<u8").reshape(-1).tobytes())
+                stream.finish_record()
+        _BULK_INDEX.append(BulkMessageIndex)
+    return _BULK_INDEX[0]
+
+
+def _append_messages(writer, channel_id: int, sequence: int, view: memoryview, size: int,
+                     times: np.ndarray) -> bool:
+    """Append ``len(times)`` messages of ``size`` bytes (``view``) on ``channel_id``, with
+    sequences from ``sequence`` and publish time = log time, to the mcap ``writer``'s chunk in
+    progress exactly as that many ``add_message`` calls would: the same record bytes, message
+    indexes, statistics and chunk boundaries (a chunk is finalized after the first message
+    that takes it past ``chunk_size``). False, nothing written, if the writer's internals are
+    not mcap 1.6.0's or a value would not pack (the caller then writes message by message)."""
+    internals = _mcap_internals(writer)
+    count = len(times)
+    if internals is None or count == 0 or int(times.min()) < 0 \
+            or not 0 <= channel_id < 2 ** 16 or not 0 <= sequence <= 2 ** 32 - count:
+        return False
+    stats, builder, chunk_size, maybe_finalize, bulk_index = internals
+    record = 9 + 22 + size                         # opcode, u64 length, header, data
+    records = np.empty(count, _message_dtype(size))
+    records["op"] = 0x05                           # mcap.opcode.Opcode.MESSAGE
+    records["length"] = 22 + size
+    records["channel"] = channel_id
+    records["sequence"] = np.arange(sequence, sequence + count, dtype=np.uint64)
+    records["log_time"] = times
+    records["publish_time"] = times
+    records["data"] = np.frombuffer(view, np.uint8, count * size).reshape(count, size)
+    raw = records.view(np.uint8).reshape(-1)
+    t_list = times.tolist()
+    # Writer.add_message: the statistics (min / max of the batch give what it gives one by one)
+    lo, hi = min(t_list), max(t_list)
+    stats.message_start_time = lo if stats.message_count == 0 \
+        else min(lo, stats.message_start_time)
+    stats.message_end_time = max(hi, stats.message_end_time)
+    stats.channel_message_counts[channel_id] += count
+    stats.message_count += count
+    i = 0
+    while i < count:                               # ChunkBuilder.add_message, chunk by chunk
+        buffer = builder.record_writer._buffer     # (a new BytesIO after each chunk)
+        start = buffer.tell()
+        # add_message finalizes after the first message that takes the chunk past chunk_size
+        j = min(count, i + max(1, (chunk_size - start) // record + 1))
+        seg = t_list[i:j]
+        lo, hi = min(seg), max(seg)
+        builder.message_start_time = lo if builder.num_messages == 0 \
+            else min(builder.message_start_time, lo)
+        builder.message_end_time = max(builder.message_end_time, hi)
+        index = builder.message_indices.get(channel_id)
+        if type(index) is not bulk_index:          # (add_message appends to it as well)
+            index = builder.message_indices[channel_id] = bulk_index(
+                channel_id=channel_id, records=index.records if index else [])
+        index.records.extend(zip(seg, range(start, start + (j - i) * record, record)))
+        builder.num_messages += j - i
+        buffer.write(raw[i * record:j * record])
+        maybe_finalize()
+        i = j
+    return True
+
+
+_FAST_BAG = True                     # False: always message by message (tests: the fallback)
+
+
 @dataclass
 class _Topic:
     name: str
@@ -327,6 +455,28 @@ class BagWriter:
             self._guard(self._add, topic, data, log_time_ns, pub)
             self.tick()
 
+    def write_many(self, topic: str, data, size: int, log_times_ns) -> None:
+        """Record ``len(log_times_ns)`` serialized messages of ``size`` bytes each, back to
+        back in the bytes-like ``data`` (publish time = log time). The file is byte-identical
+        to ``write(topic, data[i * size:(i + 1) * size], log_times_ns[i])`` for each i (the
+        MCAP Message records are built at once, see ``_append_messages``); unthreaded, the
+        chunk in progress is flushed on time (``tick``) once, after the batch."""
+        times = np.asarray(log_times_ns, dtype=np.int64).reshape(-1)
+        count = len(times)
+        if count == 0:
+            return
+        if self.error or self._closed or topic not in self.topics:
+            self._dropped += count
+            return
+        view = memoryview(data).cast("B")
+        if len(view) < count * size:
+            raise ValueError(f"write_many: {len(view)} bytes for {count} x {size}")
+        if self._thread is not None:
+            self._q.put(("many", topic, bytes(view[:count * size]), size, times.copy()))
+        else:
+            self._guard(self._add_many, topic, view, size, times)
+            self.tick()
+
     def tick(self) -> None:
         """Unthreaded: flush the chunk in progress if ``flush_period`` has passed."""
         if self._thread is None and self._writer is not None and not self._closed \
@@ -392,6 +542,21 @@ class BagWriter:
         self._start_ns = log_ns if self._start_ns is None else min(self._start_ns, log_ns)
         self._end_ns = log_ns if self._end_ns is None else max(self._end_ns, log_ns)
 
+    def _add_many(self, name: str, data, size: int, times: np.ndarray) -> None:
+        t = self.topics[name]
+        if t.channel_id < 0:
+            return
+        view = memoryview(data).cast("B")
+        if not _append_messages(self._writer, t.channel_id, t.count, view, size, times):
+            for i, ti in enumerate(times.tolist()):       # another mcap: message by message
+                self._add(name, bytes(view[i * size:(i + 1) * size]), ti, ti)
+            return
+        t.count += len(times)
+        self._count += len(times)
+        lo, hi = int(times.min()), int(times.max())
+        self._start_ns = lo if self._start_ns is None else min(self._start_ns, lo)
+        self._end_ns = hi if self._end_ns is None else max(self._end_ns, hi)
+
     def _close_file(self, finish: bool) -> None:
         try:
             if finish and not self.error:
@@ -416,6 +581,8 @@ class BagWriter:
                 continue
             if item[0] == "topic":
                 self._guard(self._register, item[1], item[2])
+            elif item[0] == "many":
+                self._guard(self._add_many, *item[1:])
             else:
                 self._guard(self._add, *item[1:])
 

@@ -5,7 +5,8 @@ blueprint pins.
 
 ``RerunLog(mode=...)``: ``off``, ``spawn`` (start a viewer), ``connect`` (gRPC ``address``),
 ``save`` (an .rrd ``path``). ``log`` / ``log_estimate`` / ``log_loads`` (WingLoads CDR, as
-the output process gets them, decoded as columns) append rows to buffers that go to Rerun
+the output process gets them, decoded as columns) / ``log_loads_block`` (a batch of them,
+back to back in one buffer) append rows to buffers that go to Rerun
 with ``send_columns``, one chunk per entity:
 
 * time series: every sample (a wingbeat is never aliased by a sampler);
@@ -188,8 +189,13 @@ def decode_loads(data: bytes) -> LoadsFrame:
 
 def _decode_run(datas: list, lay: _Layout) -> dict | None:
     """Columns of consecutive WingLoads of one layout (None if they do not share it)."""
-    a = np.frombuffer(b"".join(datas), np.uint8).reshape(len(datas), lay.length)
+    return _decode_block(np.frombuffer(b"".join(datas), np.uint8).reshape(len(datas),
+                                                                          lay.length), lay)
 
+
+def _decode_block(a: np.ndarray, lay: _Layout) -> dict | None:
+    """Columns of WingLoads of one layout, the rows of ``a`` (k, lay.length) uint8 (None if
+    they do not share it)."""
     def view(off: int, n: int, dtype: str) -> np.ndarray:
         return np.ascontiguousarray(a[:, off:off + n * np.dtype(dtype).itemsize]).view(dtype)
     for size_at, _, n in lay.arrays:
@@ -399,6 +405,23 @@ class RerunLog:
             if cols is not None:
                 self._append(cols)
             i = j
+
+    def log_loads_block(self, data, size: int) -> None:
+        """Log serialized ullt_msgs/WingLoads of ``size`` bytes each, back to back in the
+        bytes-like ``data`` (a batch of the output process): what ``log_loads`` of the
+        messages gives, decoded as columns from the buffer itself."""
+        if self.rec is None:
+            return
+        buf = memoryview(data).cast("B")
+        k = len(buf) // size if size > 0 else 0
+        if k == 0:
+            return
+        a = np.frombuffer(buf, np.uint8, k * size).reshape(k, size)
+        cols = _decode_block(a, _Layout.of(bytes(a[0])))
+        if cols is None:                  # messages of other layouts (of that length): one
+            self.log_loads([bytes(row) for row in a])          # by one, as log_loads does
+        else:
+            self._append(cols)
 
     def log_model(self, data: bytes) -> None:
         """Take the stations and LESP_crit of a serialized ullt_msgs/WingModel."""

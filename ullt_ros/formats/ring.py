@@ -6,10 +6,17 @@ either side. Records are variable-length, 8-byte aligned::
 
     u32 length (header + payload)  u8 kind  u8 flags  u16 topic  i64 time_ns  payload ...
 
-A record that would cross the end of the buffer is preceded by a wrap marker (length 0) and
-starts again at offset 0. The producer never blocks: ``put`` copies the record in, or returns
-False when the ring has no room. Positions are absolute byte counts (the offset is
-``position % capacity``).
+The payload is the caller's; ``formats.outputs`` sends kind 1 (one message), 2 (a topic
+declaration, JSON), 3 (close, empty) and 4 (a batch of messages of one size, ``time_ns`` the
+first one's)::
+
+    u32 count  u32 size  count x i64 time_ns  count x size bytes (the messages, back to back)
+
+``put`` copies the payload from one buffer, ``put_parts`` from several (``fits`` tells whether
+a series of records would all be taken). A record that would cross the end of the buffer is
+preceded by a wrap marker (length 0) and starts again at offset 0. The producer never blocks:
+``put`` copies the record in, or returns False when the ring has no room. Positions are
+absolute byte counts (the offset is ``position % capacity``).
 
 Publication: the producer's ``head`` reaches the consumer through a pipe (``Ring.commit``
 writes it, 8 bytes), which also wakes the consumer; the kernel's pipe locking orders the
@@ -99,6 +106,46 @@ class Ring:
         self._buf[off + HEADER.size:off + n] = data
         self.head = head + size
         return True
+
+    def put_parts(self, kind: int, flags: int, topic: int, time_ns: int, parts) -> bool:
+        """``put`` of the payload ``b"".join(parts)`` (bytes-likes), copied in part by part."""
+        views = [memoryview(p).cast("B") for p in parts]
+        n = HEADER.size + sum(len(v) for v in views)
+        need, wrap = self._need(n)
+        head, cap = self.head, self.capacity
+        if head + need - self._tail_seen > cap:
+            self._tail_seen = int(self._tail[0])
+            if head + need - self._tail_seen > cap:
+                return False
+        off = head % cap
+        if wrap:
+            _LEN.pack_into(self._buf, off, 0)                  # wrap marker
+            head += cap - off
+            off = 0
+        HEADER.pack_into(self._buf, off, n, kind, flags, topic, time_ns)
+        pos = off + HEADER.size
+        for v in views:
+            self._buf[pos:pos + len(v)] = v
+            pos += len(v)
+        self.head = head + ((n + 7) & ~7)
+        return True
+
+    def _need(self, n: int, head: int | None = None) -> tuple[int, bool]:
+        """(bytes of ring a record of ``n`` bytes at ``head`` takes, whether it wraps)."""
+        size = (n + 7) & ~7
+        to_end = self.capacity - (self.head if head is None else head) % self.capacity
+        return (size, False) if size <= to_end else (size + to_end, True)
+
+    def fits(self, payload_lengths) -> bool:
+        """Whether records of these payload lengths, one after the other, would all be taken
+        now (then ``put`` / ``put_parts`` of them in that order succeed: only the producer
+        takes space)."""
+        head = self.head
+        for length in payload_lengths:
+            head += self._need(HEADER.size + length, head)[0]
+        if head - self._tail_seen > self.capacity:
+            self._tail_seen = int(self._tail[0])
+        return head - self._tail_seen <= self.capacity
 
     def used(self) -> int:
         """Bytes not yet released by the consumer (producer side, from the shared tail)."""
