@@ -113,52 +113,55 @@ def bench_replay(n: int) -> None:
 
 def profile_replay(records, tmp: Path) -> None:
     """Where a replay's time goes, per sample and stage: the replay loop's own clock
-    (``replay(stages=...)``, bag + .rrd): decode, estimate (``LoadEstimator.push``), serialize
-    (WingLoads: replay writes no wrench), results (the summary's arrays), hand-off to the
-    output process (lossless) and its finalize; then the estimator's own functions by
-    internal time (cProfile, a second pass), per estimator mode."""
+    (``replay(stages=...)``, bag + .rrd): decode (blocks of WingKinematics as arrays),
+    estimate (``LoadEstimator.push_block``), serialize (WingLoads of a block at once: replay
+    writes no wrench), results (the summary's arrays), hand-off to the output process
+    (lossless: it includes waiting for it) and its finalize; then the estimator's own
+    functions by internal time (cProfile, a second pass), per estimator mode."""
     import cProfile
     import pstats
-    from ullt_ros.cli.replay import STAGES, replay
-    from ullt_ros.formats.messages import kinematics_sample_cdr
+    from ullt_ros.cli.replay import _BLOCK, STAGES, replay
+    from ullt_ros.formats.messages import kinematics_block_cdr
     from ullt_ros.estimation.estimator import LoadEstimator
-    from ullt_ros.estimation.sample import RejectedSample
     from ullt_ros.ros import params as P
 
     print(f"(a'') where a replay's time goes (bag + rrd, {len(records)} samples), per sample "
           f"[us]; {TARGET_REPLAY:,.0f}/s leaves {1e6 / TARGET_REPLAY:.0f} us for all stages")
+    blocks = [kinematics_block_cdr([r.data for r in records[i:i + _BLOCK]])
+              for i in range(0, len(records), _BLOCK)]
     for mode in ("state_space", "harmonic"):
         values = dict(P.defaults(), estimator_mode=mode)
         ns: dict = {}
-        replay(records, values, out_dir=tmp / f"profile_{mode}", rrd=True, bag=True, stages=ns)
+        res, _ = replay(records, values, out_dir=tmp / f"profile_{mode}", rrd=True, bag=True,
+                        stages=ns)
         n = ns["samples"]
         total = sum(ns[k] for k in STAGES)
         print(f"    {mode:12s} " + "  ".join(f"{k} {ns[k] / 1e3 / n:6.1f}" for k in STAGES)
-              + f"  | total {total / 1e3 / n:6.1f} us = {n / (total * 1e-9):,.0f} samples/s")
+              + f"  | total {total / 1e3 / n:6.1f} us = {n / (total * 1e-9):,.0f} samples/s; "
+              f"{res['vectorized'] / max(n, 1):.0%} of the samples estimated as arrays")
         est = LoadEstimator(P.estimator_config(values))
-        decoded = [kinematics_sample_cdr(r.data) for r in records]
         prof = cProfile.Profile()
         prof.enable()
-        for sample in decoded:
-            try:
-                est.push(sample)
-            except RejectedSample:
-                pass
+        for got in blocks:
+            if got is not None:
+                est.push_block(got[0])
         prof.disable()
         stats = pstats.Stats(prof).stats                             # type: ignore[attr-defined]
         rows = sorted(stats.items(), key=lambda kv: -kv[1][2])[:6]
         print("      estimate by internal time (cProfile, inflated by its own overhead): "
               + "; ".join(f"{fn} {tot / n * 1e6:.1f}"
                           for (_, _, fn), (_, _, tot, _, _) in rows))
-        rest = (total - ns["estimate"]) / 1e3 / n             # every stage but the estimate
         budget = 1e6 / TARGET_REPLAY
-        print(f"      without the estimate the other stages take {rest:.1f} us a sample: "
-              + (f"over the {budget:.0f} us budget by themselves, so a per-sample loop cannot "
-                 f"meet {TARGET_REPLAY:,.0f}/s; it needs array-at-a-time stages (a vectorized "
-                 f"decode of the fixed-layout messages, the estimator stepped over blocks of "
-                 f"samples, one serialization and hand-off per block)" if rest >= budget else
-                 f"the estimate must fit in {budget - rest:.1f} us, "
-                 f"{ns['estimate'] / 1e3 / n / max(budget - rest, 1e-9):.1f}x less than now"))
+        per = {k: ns[k] / 1e3 / n for k in STAGES}
+        top = max(per, key=per.get)                                  # type: ignore[arg-type]
+        print(f"      all stages {total / 1e3 / n:.1f} us a sample against the {budget:.0f} us "
+              f"budget: " + ("met" if total / 1e3 / n <= budget else
+                             f"over it; the largest stage is {top} ({per[top]:.1f} us)"
+                             + (" (the loop waits for the output process: its own rate is "
+                                "in (a'))" if top == "hand_off" else "")
+                             + (" (samples through push, one at a time: state space has no "
+                                "array path)" if top == "estimate" and mode == "state_space"
+                                else "")))
 
 
 def synthetic_loads(n: int, u: float = 1.0):
@@ -186,17 +189,27 @@ def synthetic_loads(n: int, u: float = 1.0):
     return datas, est, t0
 
 
-def bench_outputs(tmp: Path, n: int) -> None:
+def bench_outputs(tmp: Path, n: int, batch: int = 1024) -> None:
     """The outputs alone: the WingLoads of a replay through the output process (loads bag +
-    .rrd, lossless), as fast as it takes them, so that the estimator is not what is timed."""
+    .rrd, lossless), as fast as it takes them, so that the estimator is not what is timed:
+    one ring record a message (the node's ``write``) and ``batch`` messages a record (the
+    replay's ``write_batch``)."""
+    import numpy as np
     from ullt_ros.formats.messages import LOADS_TYPE, MODEL_TYPE, model_bytes
     from ullt_ros.formats.outputs import BAG, RERUN, Outputs, RerunConfig
     datas, est, t0 = synthetic_loads(n)
-    print(f"(a') the outputs alone: {n} WingLoads ({len(datas[0])} bytes each) into the output "
+    size = len(datas[0])
+    times = t0 + np.arange(n, dtype=np.int64) * 1_000_000
+    blocks = [(b"".join(datas[i:i + batch]), times[i:i + batch]) for i in range(0, n, batch)]
+    print(f"(a') the outputs alone: {n} WingLoads ({size} bytes each) into the output "
           f"process, lossless (the writer waits when the ring is full)")
-    for label, bag, rrd in (("loads bag", True, False), ("bag + rrd", True, True)):
-        out = Outputs(str(tmp / f"out_{bag}_{rrd}") if bag else None,
-                      RerunConfig("save", str(tmp / f"out_{rrd}.rrd")) if rrd else None,
+    for label, bag, rrd, batched in (("loads bag", True, False, False),
+                                     ("bag + rrd", True, True, False),
+                                     ("loads bag", True, False, True),
+                                     ("bag + rrd", True, True, True)):
+        name = f"{bag}_{rrd}_{batched}"
+        out = Outputs(str(tmp / f"out_{name}") if bag else None,
+                      RerunConfig("save", str(tmp / f"out_{name}.rrd")) if rrd else None,
                       lossless=True)
         lid = out.add_topic("/loads_node/loads", LOADS_TYPE)
         mid = out.add_topic("/loads_node/model", MODEL_TYPE)
@@ -204,13 +217,18 @@ def bench_outputs(tmp: Path, n: int) -> None:
         out.wait_ready()
         t = time.perf_counter()
         out.write(mid, model_bytes(est.info, t0, "wing"), t0, flags)
-        for i, d in enumerate(datas):
-            out.write(lid, d, t0 + i * 1_000_000, flags)
+        if batched:
+            for data, ts in blocks:
+                out.write_batch(lid, data, size, ts, flags)
+        else:
+            for i, d in enumerate(datas):
+                out.write(lid, d, t0 + i * 1_000_000, flags)
         t_loop = time.perf_counter() - t
         st = out.close()
         total = time.perf_counter() - t
-        print(f"    {label:10s} {n / total:10.0f} samples/s with finalize ({total:.2f} s; "
-              f"writer loop {t_loop:.2f} s); recorded {st.recorded}, rerun rows "
+        how = f"{batch} a record" if batched else "1 a record"
+        print(f"    {label:10s} {how:14s} {n / total:10.0f} samples/s with finalize "
+              f"({total:.2f} s; writer loop {t_loop:.2f} s); recorded {st.recorded}, rerun rows "
               f"{st.rerun_frames}   {'ok' if n / total >= TARGET_REPLAY else 'BELOW'} "
               f"vs target {TARGET_REPLAY:,.0f}/s")
 

@@ -5,7 +5,7 @@ row per sample, in the units of ``Sample``; an ``EstimateBlock`` holds one row p
 with every number of its ``LoadEstimate`` (the rows of refused samples are marked and carry
 NaN). ``push_block`` gives, row for row and bit for bit, what ``push`` of each sample in turn
 gives (``test/estimation/test_block.py``); it is the replay's path, where thousands of samples
-are at hand at once (docs/estimation.md, "Blocks").
+are at hand at once (docs/estimation.md §5.7).
 """
 from __future__ import annotations
 

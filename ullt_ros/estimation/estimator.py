@@ -392,6 +392,7 @@ class LoadEstimator:
         while i < n:
             m = self._fast_run(block, screen, i) if screen is not None else 0
             if m:
+                assert screen is not None
                 self._run_block(block, screen, i, i + m, out)
                 out.vectorized += m
                 i += m
@@ -477,7 +478,8 @@ class LoadEstimator:
                    out: EstimateBlock) -> None:
         """Rows i..j-1 (``_fast_run``): ``_process`` and ``_estimate`` over arrays."""
         st = self._strategy
-        assert isinstance(st, HarmonicTracker) and self._t0_ns is not None
+        assert isinstance(st, HarmonicTracker) and self._t0_ns is not None \
+            and self._last_ns is not None
         stamps = block.stamp_ns[i:j]
         U = screen["U"][i:j]
         t = (stamps - self._t0_ns) * 1e-9

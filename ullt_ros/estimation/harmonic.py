@@ -184,9 +184,9 @@ class HarmonicTracker:
         k = om * self.cbar / (2 * U) if om == om else np.full(m, math.nan)
         if self.status:
             return None, k
+        assert self._Z is not None and self._M is not None
         e = np.exp(self._inh[None, :] * (om * (t - self._t_ref))[:, None])
         y = np.matmul(self._M, e.view(float)[:, :, None])[:, :, 0]
-        assert self._Z is not None
         v = y[-1, self._Z.shape[0]:].tolist()
         self.fitted = ((v[0], v[1], v[2]), (v[3], v[4], v[5]))
         return y, k

@@ -17,10 +17,10 @@ from ullt_ros.estimation.block import EstimateBlock, SampleBlock
 from ullt_ros.formats.cdr import (LOADS_ARRAYS, LOADS_SCALARS, decode_kinematics_fields,
                                   encode_loads, encode_loads_block, encode_model)
 
-__all__ = ["kinematics_sample", "kinematics_sample_cdr",
-           "kinematics_block_cdr", "joint_state_sample", "loads_bytes",
-           "loads_block_bytes", "invalid_loads_bytes", "model_bytes", "MODE_CODES", "KINEMATICS_TYPE",
-           "JOINT_STATE_TYPE", "LOADS_TYPE", "MODEL_TYPE", "WRENCH_TYPE", "BOOL_TYPE",
+__all__ = ["kinematics_sample", "kinematics_sample_cdr", "kinematics_block_cdr",
+           "joint_state_sample", "loads_bytes", "loads_block_bytes", "invalid_loads_bytes",
+           "model_bytes", "MODE_CODES", "KINEMATICS_TYPE", "JOINT_STATE_TYPE", "LOADS_TYPE",
+           "MODEL_TYPE", "WRENCH_TYPE", "BOOL_TYPE",
            "DIAGNOSTICS_TYPE"]
 
 KINEMATICS_TYPE = "ullt_msgs/msg/WingKinematics"

@@ -5,9 +5,9 @@ blueprint pins.
 
 ``RerunLog(mode=...)``: ``off``, ``spawn`` (start a viewer), ``connect`` (gRPC ``address``),
 ``save`` (an .rrd ``path``). ``log`` / ``log_estimate`` / ``log_loads`` (WingLoads CDR, as
-the output process gets them, decoded as columns) / ``log_loads_block`` (a batch of them,
-back to back in one buffer) append rows to buffers that go to Rerun
-with ``send_columns``, one chunk per entity:
+the output process gets them, decoded as columns) / ``log_loads_block`` (a batch of them, back
+to back in one buffer) append rows to buffers that go to Rerun with ``send_columns``, one
+chunk per entity:
 
 * time series: every sample (a wingbeat is never aliased by a sampler);
 * spanwise snapshots: every sample, or, when the estimate gives the wingbeat frequency
