@@ -351,3 +351,32 @@ def test_write_batch_checks_its_arguments(tmp_path):
         assert out.write_batch(1, b"", 4, np.arange(0), BAG)
     finally:
         out.close()
+
+
+def test_chunks_are_zstd_level_1_as_rosbag2_writes_them(tmp_path):
+    """BagWriter's chunks are zstd at ZSTD_LEVEL (1, mcap C++'s and so rosbag2's default),
+    and read back."""
+    import zstandard
+    from mcap.reader import make_reader
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+    from ullt_ros.formats.recording import ZSTD_LEVEL, BagWriter
+    assert ZSTD_LEVEL == 1
+    w = BagWriter(str(tmp_path / "bag"), chunk_size=64 * 1024, threaded=False)
+    w.add_topic("/x", "std_msgs/msg/String")
+    payloads = [bytes([0, 1, 0, 0]) + (b"%08d" % i) * 40 for i in range(2000)]
+    for i, d in enumerate(payloads):
+        w.write("/x", d, 1_000 + i)
+    w.close()
+    assert w.ok
+    path = next((tmp_path / "bag").glob("*.mcap"))
+    with open(path, "rb") as f:
+        chunks = [r for r in StreamReader(f, emit_chunks=True).records if isinstance(r, Chunk)]
+    assert len(chunks) > 1 and all(c.compression == "zstd" for c in chunks)
+    for c in chunks:
+        raw = zstandard.ZstdDecompressor().decompress(c.data, max_output_size=c.uncompressed_size)
+        assert zstandard.compress(raw, ZSTD_LEVEL) == c.data
+        assert zstandard.compress(raw, 3) != c.data
+    with open(path, "rb") as f:
+        got = [m.data for _, _, m in make_reader(f).iter_messages()]
+    assert got == payloads

@@ -16,7 +16,9 @@ import os
 import shutil
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import yaml
@@ -33,6 +35,9 @@ from ullt_ros.formats.messages import (JOINT_STATE_TYPE, KINEMATICS_TYPE, LOADS_
                                        kinematics_sample_cdr, loads_block_bytes, model_bytes)
 from ullt_ros.ros.diagnostics import rates_drift_message
 from ullt_ros.cli.solve import _Parser, _positive
+
+if TYPE_CHECKING:
+    from ullt_ros.formats.outputs import Outputs
 
 __all__ = ["replay", "summarize", "main", "STAGES"]
 
@@ -69,6 +74,7 @@ def _params_from_file(path: str | None) -> dict:
 
 
 #: the result columns kept per sample (q0..q2: heave/cbar, pitch, flap)
+LOADS_TOPIC = "/loads_node/loads"
 _COLUMNS = ("t", "CL", "CM", "CT", "CP", "lift", "moment", "speed", "status", "lev", "q0", "q1",
             "q2")
 #: messages decoded, estimated, serialized and handed to the output process at a time
@@ -113,6 +119,39 @@ def _decoded(chunk, decode, use_js: bool):
     return parts, bad
 
 
+@dataclass
+class _ReplayOutputs:
+    """The output process of a replay (``_start_outputs``) and its topic ids."""
+    outputs: "Outputs"
+    flags: int                   # formats.outputs BAG | RERUN
+    loads_id: int
+    model_id: int
+
+
+def _start_outputs(out_dir, values: dict, *, bag: bool, rrd: bool) -> _ReplayOutputs | None:
+    """Start the output process that writes a replay's loads bag and ``replay.rrd`` under
+    ``out_dir`` (None if neither is asked for). It takes a few tenths of a second to import
+    its libraries: started before the model is built, that overlaps."""
+    if not (bag or rrd):
+        return None
+    # the loads bag and the .rrd are written by an output process (formats.outputs), fed the
+    # same WingLoads bytes; lossless: the loop waits when it is ahead
+    from ullt_ros.formats.outputs import BAG, RERUN, Outputs, RerunConfig
+    os.makedirs(out_dir, exist_ok=True)
+    target = Path(out_dir) / "loads_bag"
+    if bag and ((target / "metadata.yaml").is_file()
+                or target.is_dir() and not any(target.iterdir())):
+        shutil.rmtree(target)                     # a previous replay's output
+    out = Outputs(str(target) if bag else None,
+                  RerunConfig("save", str(Path(out_dir) / "replay.rrd"),
+                              rate=float(values.get("rerun_rate", 10.0)),
+                              application_id="ullt_replay") if rrd else None,
+                  lossless=True)
+    return _ReplayOutputs(out, (BAG if bag else 0) | (RERUN if rrd else 0),
+                         out.add_topic(LOADS_TOPIC, LOADS_TYPE),
+                         out.add_topic("/loads_node/model", MODEL_TYPE))
+
+
 def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None,
            joint_states_topic=None, out_dir=None, rrd=True, bag=True, progress=None,
            stages: dict | None = None):
@@ -128,9 +167,6 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
     ring is full, then its pace). Without outputs no message is made (serialize is then ~0).
     ``vectorized``: the samples the estimator evaluated as arrays."""
 
-    t_build = time.perf_counter()
-    est = LoadEstimator(P.estimator_config(values))
-    build_seconds = time.perf_counter() - t_build
     kin = [r for r in records if r.type_name == KINEMATICS_TYPE
            and (kinematics_topic is None or r.topic == kinematics_topic)]
     use_js = not kin or joint_states_topic is not None
@@ -138,24 +174,11 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
         kin = [r for r in records if r.type_name == JOINT_STATE_TYPE
                and (joint_states_topic is None or r.topic == joint_states_topic)]
     decode = _decoders((values["heave_joint"], values["pitch_joint"], values["flap_joint"]))
-    outputs, flags, loads_topic = None, 0, "/loads_node/loads"
-    if out_dir is not None and (bag or rrd):
-        # the loads bag and the .rrd are written by an output process (formats.outputs), fed
-        # the same WingLoads bytes; lossless: the loop waits when it is ahead
-        from ullt_ros.formats.outputs import BAG, RERUN, Outputs, RerunConfig
-        os.makedirs(out_dir, exist_ok=True)
-        target = Path(out_dir) / "loads_bag"
-        if bag and ((target / "metadata.yaml").is_file()
-                    or target.is_dir() and not any(target.iterdir())):
-            shutil.rmtree(target)                 # a previous replay's output
-        outputs = Outputs(str(target) if bag else None,
-                          RerunConfig("save", str(Path(out_dir) / "replay.rrd"),
-                                      rate=float(values.get("rerun_rate", 10.0)),
-                                      application_id="ullt_replay") if rrd else None,
-                          lossless=True)
-        flags = (BAG if bag else 0) | (RERUN if rrd else 0)
-        loads_id = outputs.add_topic(loads_topic, LOADS_TYPE)
-        model_id = outputs.add_topic("/loads_node/model", MODEL_TYPE)
+    opened = _start_outputs(out_dir, values, bag=bag, rrd=rrd) if out_dir is not None else None
+    # (the output process starts first: its imports overlap the model build)
+    t_build = time.perf_counter()
+    est = LoadEstimator(P.estimator_config(values))
+    build_seconds = time.perf_counter() - t_build
     n = len(kin)
     n_st = est.n_st
     mode = est.config.mode
@@ -212,7 +235,7 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
                     drifting[channel] = drifting.get(channel, 0) + 1
             frame = block.frame_id or values["frame_id"]
             # (= the pipeline's WingLoads of each estimate); no output: no message to make
-            runs = list(loads_block_bytes(eb, frame, mode)) if outputs is not None else []
+            runs = list(loads_block_bytes(eb, frame, mode)) if opened is not None else []
             if clock is not None:
                 c3 = clock()
             r = np.flatnonzero(eb.accepted)
@@ -231,14 +254,15 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
             used += m
             if clock is not None:
                 c4 = clock()
-            if outputs is not None and m:
+            if opened is not None and m:
                 times = arrived[idx]
+                out, flags = opened.outputs, opened.flags
                 if j == 0:                            # the model first
-                    outputs.write(model_id, model_bytes(est.info, int(times[r[0]]),
-                                                        values["frame_id"]),
-                                  int(times[r[0]]), flags)
+                    out.write(opened.model_id, model_bytes(est.info, int(times[r[0]]),
+                                                           values["frame_id"]),
+                              int(times[r[0]]), flags)
                 for rr, data, size in runs:
-                    outputs.write_batch(loads_id, data, size, times[rr], flags)
+                    out.write_batch(opened.loads_id, data, size, times[rr], flags)
             if clock is not None:
                 ns["decode"] += c1 - c0
                 ns["estimate"] += c2 - c1
@@ -251,7 +275,7 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
     if progress is not None:
         progress(n, n)
     t_close = time.perf_counter()
-    closed = outputs.close() if outputs is not None else None
+    closed = opened.outputs.close() if opened is not None else None
     outputs_seconds = time.perf_counter() - t_close
     if stages is not None:
         ns["finalize"] = round(outputs_seconds * 1e9)
@@ -263,10 +287,10 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
                   input_messages=n, source="JointState" if use_js else "WingKinematics",
                   model_build_seconds=build_seconds, loop_seconds=loop_seconds,
                   outputs_seconds=outputs_seconds, vectorized=vectorized,
-                  bag_error=(closed.bag_error or closed.error) if closed is not None and bag
-                  else "",
-                  rrd_error=(closed.rerun_error or closed.error) if closed is not None and rrd
-                  else "")
+                  bag_error=(closed.bag_error or closed.error)
+                  if closed is not None and bag else "",
+                  rrd_error=(closed.rerun_error or closed.error)
+                  if closed is not None and rrd else "")
     return result, est
 
 

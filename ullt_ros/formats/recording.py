@@ -2,7 +2,8 @@
 
 The MCAP is what ``ros2 bag record -s mcap`` writes on Jazzy: profile ``ros2``, schemas in
 ``ros2msg`` encoding (the .msg text, then each nested type after a line of 80 ``=`` and
-``MSG: pkg/Type``), ``cdr`` messages, zstd-compressed chunks, a ``rosbag2`` metadata record;
+``MSG: pkg/Type``), ``cdr`` messages, zstd-compressed chunks at zstd level 1 (``ZSTD_LEVEL``:
+what rosbag2's MCAP plugin writes, mcap C++'s default), a ``rosbag2`` metadata record;
 ``metadata.yaml`` (version 9) is written when the bag is closed. Each topic carries the offered
 QoS profiles its caller passes (``add_topic``) and the RIHS01 type-description hash that rosidl
 generated for its type (``share/<pkg>/msg/<Type>.json`` under the ament prefixes), in the MCAP
@@ -270,6 +271,35 @@ def _mcap_internals(writer):
     return stats, builder, chunk_size, maybe_finalize, _bulk_index(MessageIndex, Opcode)
 
 
+#: zstd level of the chunks: 1, as rosbag2's MCAP plugin writes them (mcap C++'s
+#: CompressionLevel::Default); mcap's Python writer calls ``zstandard.compress`` at its
+#: default, 3, which took 7 us a 1.7 kB WingLoads against 3.4 at level 1, for the same size
+#: (compression ratio 2.48 against 2.49)
+ZSTD_LEVEL = 1
+
+
+class _ZstdAtLevel:
+    """The ``zstandard`` module as mcap's writer sees it, compressing at ``ZSTD_LEVEL``."""
+
+    def __init__(self, module):
+        self._module = module
+
+    def compress(self, data, level: int = ZSTD_LEVEL) -> bytes:
+        return self._module.compress(data, ZSTD_LEVEL)
+
+    def __getattr__(self, name):
+        return getattr(self._module, name)
+
+
+def _zstd_level() -> None:
+    """Make mcap's writer compress chunks at ``ZSTD_LEVEL`` (once a process; left alone if
+    its module no longer calls ``zstandard.compress``)."""
+    import mcap.writer as mw
+    z = getattr(mw, "zstandard", None)
+    if z is not None and not isinstance(z, _ZstdAtLevel) and hasattr(z, "compress"):
+        mw.zstandard = _ZstdAtLevel(z)              # type: ignore[assignment]
+
+
 _BULK_INDEX: list = []
 
 
@@ -394,6 +424,8 @@ class BagWriter:
             self._file = open(self.mcap_path, "wb")
             comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
                     "none": CompressionType.NONE}[self.compression]
+            if comp == CompressionType.ZSTD:
+                _zstd_level()
             self._writer = Writer(self._file, chunk_size=self.chunk_size, compression=comp,
                                   enable_data_crcs=True)
             self._writer.start(profile="ros2", library="ullt_ros")
