@@ -43,7 +43,16 @@ __all__ = ["CONVENTIONS", "LESP_CRITICAL_PAPER", "Wing", "Motion", "heave", "pit
            "RejectedSample", "Status"]
 
 
+#: the layers, importable as attributes (``ullt_ros.core.geometry`` after ``import ullt_ros``,
+#: as when this module imported the API eagerly)
+_LAYERS = ("core", "estimation", "formats", "pipeline", "ros", "cli")
+
+
 def __getattr__(name: str):
+    if name in _LAYERS:
+        for m in _EXPORTS:                        # (what the eager imports loaded with them)
+            importlib.import_module(m)
+        return importlib.import_module(f"ullt_ros.{name}")
     module = _MODULE_OF.get(name)
     if module is None:
         raise AttributeError(f"module 'ullt_ros' has no attribute {name!r}")

@@ -380,3 +380,21 @@ def test_chunks_are_zstd_level_1_as_rosbag2_writes_them(tmp_path):
     with open(path, "rb") as f:
         got = [m.data for _, _, m in make_reader(f).iter_messages()]
     assert got == payloads
+
+
+@pytest.mark.parametrize("size", [1629, 1749, 3000])
+def test_write_batch_split_records_are_always_taken_lossless(tmp_path, size):
+    """Every record ``write_batch`` splits a batch into is one a lossless writer waits for
+    (none over the largest payload it waits for room for): with a 64 KiB ring and 1629-byte
+    messages a split at half the ring less a header had made records 16 bytes too large,
+    which were dropped."""
+    from ullt_ros.formats.bag_reader import read_bag
+    out = Outputs(str(tmp_path / "bag"), None, ring_bytes=64 * 1024, lossless=True)
+    lid = out.add_topic("/l", "std_msgs/msg/String")
+    assert out.wait_ready().ready
+    datas = [bytes([0, 1, 0, 0]) + bytes([i % 251]) * (size - 4) for i in range(300)]
+    times = T0 + 1_000_000 * np.arange(len(datas), dtype=np.int64)
+    assert out.write_batch(lid, b"".join(datas), size, times, BAG)
+    st = out.close()
+    assert out.dropped_bag == 0 and st.recorded == len(datas)
+    assert [r.data for r in read_bag(tmp_path / "bag").records] == datas

@@ -11,11 +11,12 @@ U, CHORD = 0.1, 0.1
 NAN3 = (math.nan,) * 3
 
 
-def faulty_stream(n=2600, per=100, seed=3):
+def faulty_stream(n=2600, per=100, seed=3, slow=False):
     """Heave + pitch at k ~ 0.4, ``per`` samples a period with jitter, and faults: a spike,
     NaN, a repeated and an out-of-order stamp, a forward stamp glitch, a speed outlier, a
     real speed change, a sample about another pitch axis, rates out of bounds, a frequency
-    change, a pause that resynchronises."""
+    change, a pause that resynchronises; ``slow``: also a stretch of samples 1600-1619 below
+    the estimator's minimum speed (flow too slow)."""
     rng = np.random.default_rng(seed)
     omega = 2 * 0.4 * U / CHORD
     dt = 2 * math.pi / omega / per
@@ -29,11 +30,17 @@ def faulty_stream(n=2600, per=100, seed=3):
         t += dt * (1 + 0.2 * (rng.random() - 0.5))
         if i == 1400:
             speed = 0.12                               # a real change (not an outlier)
+        if slow and i == 1600:
+            speed = 5e-4                               # below min_speed ...
+        if slow and i == 1620:
+            speed = 0.12                               # ... and back
         ph = omega * t
         s = dict(stamp_ns=t0 + round(t * 1e9), heave=0.02 * math.cos(ph),
                  pitch=0.05 * math.sin(ph), flap=0.0, speed=speed,
                  rates=(-0.02 * omega * math.sin(ph), math.nan, math.nan), accels=NAN3,
                  pivot=math.nan, frame_id="wing")
+        if slow and 1600 <= i < 1620:
+            s["rates"] = NAN3                          # (none given: they would be implausible)
         if i == 500:
             s["heave"] = 0.05                          # a spike inside the bounds
         if i == 600:

@@ -177,7 +177,12 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
     opened = _start_outputs(out_dir, values, bag=bag, rrd=rrd) if out_dir is not None else None
     # (the output process starts first: its imports overlap the model build)
     t_build = time.perf_counter()
-    est = LoadEstimator(P.estimator_config(values))
+    try:
+        est = LoadEstimator(P.estimator_config(values))
+    except BaseException:
+        if opened is not None:                    # (no output process left behind)
+            opened.outputs.close()
+        raise
     build_seconds = time.perf_counter() - t_build
     n = len(kin)
     n_st = est.n_st
@@ -201,11 +206,12 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
         if clock is not None:
             c0 = clock()
         parts, bad = _decoded(chunk, decode, use_js)
-        for reason in bad.values():
-            rejected[reason] = rejected.get(reason, 0) + 1
+        refused = dict(bad)               # chunk index -> reason, counted in message order
         for part, (idx, block) in enumerate(parts):
             if clock is not None and part:
                 c0 = clock()              # (the chunk's decode is in the first part's)
+            if not len(block):
+                continue
             if t0 is None:
                 t0 = int(block.stamp_ns[0])
             rel = (block.stamp_ns - t0) * 1e-9
@@ -218,7 +224,7 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
                 block, idx = block.select(inside), idx[inside]
             ok = source.check_block(block.frame_id, arrived[idx] * 1e-9)   # arrival times
             if not ok.all():
-                rejected["other_source"] = rejected.get("other_source", 0) + int((~ok).sum())
+                refused.update(dict.fromkeys(idx[~ok].tolist(), "other_source"))
                 block, idx = block.select(ok), idx[ok]
             if not len(block):
                 continue
@@ -228,8 +234,8 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
             vectorized += eb.vectorized
             if clock is not None:
                 c2 = clock()
-            for reason in eb.reasons.values():
-                rejected[reason] = rejected.get(reason, 0) + 1
+            for row, reason in eb.reasons.items():
+                refused[int(idx[row])] = reason
             for channels in eb.drifting.values():
                 for channel in channels:
                     drifting[channel] = drifting.get(channel, 0) + 1
@@ -269,6 +275,9 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
                 ns["serialize"] += c3 - c2
                 ns["results"] += c4 - c3
                 ns["hand_off"] += clock() - c4
+        for i in sorted(refused):
+            reason = refused[i]
+            rejected[reason] = rejected.get(reason, 0) + 1
         if progress is not None:
             progress(min(b0 + _BLOCK, n), n)
     loop_seconds = time.perf_counter() - t_loop

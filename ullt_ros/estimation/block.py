@@ -2,8 +2,8 @@
 
 A ``SampleBlock`` holds consecutive kinematics samples of one source (one ``frame_id``), one
 row per sample, in the units of ``Sample``; an ``EstimateBlock`` holds one row per sample
-with every number of its ``LoadEstimate`` (the rows of refused samples are marked and carry
-NaN). ``push_block`` gives, row for row and bit for bit, what ``push`` of each sample in turn
+with the numbers of its ``LoadEstimate`` (the rows of refused samples are marked, NaN,
+status -1). ``push_block`` gives, row for row and bit for bit, what ``push`` of each sample in turn
 gives (``test/estimation/test_block.py``); it is the replay's path, where thousands of samples
 are at hand at once (docs/estimation.md §5.7).
 """
@@ -86,12 +86,13 @@ class SampleBlock:
 @dataclass
 class EstimateBlock:
     """The estimates of a ``SampleBlock``, one row per sample: the fields of ``LoadEstimate``
-    (``ESTIMATE_SCALARS`` (n,), ``ESTIMATE_SPANS`` (n, stations), ``stamp_ns``, ``status``,
-    ``lev_warning``, ``lev_flags``), ``accepted`` (False: the sample was refused, its row is
-    NaN, ``reasons[i]`` says why) and ``has_amplitude`` (the harmonic mode's LESP amplitude
-    is set: a valid harmonic estimate). ``drifting[i]``: the channels whose given rates
-    drifted, for rows made IMPLAUSIBLE by them (``LoadEstimator.rates_drifting``);
-    ``vectorized``: the rows evaluated as arrays (the others went through ``push``)."""
+    but its ``harmonics`` and ``info`` (``ESTIMATE_SCALARS`` (n,), ``ESTIMATE_SPANS`` (n,
+    stations), ``stamp_ns``, ``status``, ``lev_warning``, ``lev_flags``), ``accepted`` (False:
+    the sample was refused, its row is NaN with status -1, ``reasons[i]`` says why) and
+    ``has_amplitude`` (the harmonic mode's LESP amplitude is set: a valid harmonic estimate).
+    ``drifting[i]``: the channels whose given rates drifted, for rows made IMPLAUSIBLE by
+    them (``LoadEstimator.rates_drifting``); ``vectorized``: the rows evaluated as arrays
+    (the others went through ``push``)."""
     stamp_ns: np.ndarray
     status: np.ndarray
     lev_warning: np.ndarray
@@ -106,7 +107,7 @@ class EstimateBlock:
 
     @classmethod
     def empty(cls, n: int, n_st: int) -> "EstimateBlock":
-        return cls(np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n, bool),
+        return cls(np.zeros(n, np.int64), np.full(n, -1, np.int64), np.zeros(n, bool),
                    np.zeros((n, n_st), bool), np.zeros(n, bool), np.zeros(n, bool),
                    {k: np.full(n, np.nan) for k in ESTIMATE_SCALARS},
                    {k: np.full((n, n_st), np.nan) for k in ESTIMATE_SPANS})

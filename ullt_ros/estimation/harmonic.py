@@ -45,10 +45,11 @@ WINDOW_SLACK = 0.999
 MAX_FIT_SAMPLES = 256
 #: samples between refits before the period is known
 INITIAL_REFIT_INTERVAL = 8
-#: until two crossings give a period, a refit every 1/this of the buffer's samples (at least
-#: INITIAL_REFIT_INTERVAL): the warm-up's cost stays linear in its length (a refit every 8
-#: samples made it quadratic: 1,700 refits of up to 8,000 samples before a 0.13 Hz motion at
-#: 1 kHz had its period), and the second crossing is seen at most 1/this later
+#: while the motion has fewer than two crossings (not while nothing moves: a start is then
+#: seen within 8 samples), a refit every 1/this of the buffer's samples (at least
+#: INITIAL_REFIT_INTERVAL): this part of the warm-up costs time linear in its length (a refit
+#: every 8 samples made it quadratic: 1,700 refits of up to 8,000 samples before a 0.13 Hz
+#: motion at 1 kHz had its period), and the second crossing is seen at most 1/this later
 WAITING_REFIT_DIVISOR = 32
 #: refit interval bounds [samples] while warming up, and once locked
 MAX_WARMUP_REFIT_INTERVAL = 64

@@ -48,7 +48,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from ullt_ros.formats import allocator
-from ullt_ros.formats.ring import HEADER, Ring, create_memory
+from ullt_ros.formats.ring import Ring, create_memory
 
 __all__ = ["Outputs", "OutputStatus", "RerunConfig", "StageTimes", "BAG", "RERUN",
            "RING_BYTES", "OUTPUT_PROCESS_ENV", "serve"]
@@ -91,6 +91,12 @@ class OutputStatus:
     rerun_error: str = ""
     rss_mb: float = math.nan
     error: str = ""                      # the process itself (did not start, exited)
+
+
+def _max_payload(capacity: int) -> int:
+    """The largest record payload a lossless writer waits for room for (half the ring, less
+    a header and its alignment): larger ones may never fit. ``write_batch`` splits to it."""
+    return capacity // 2 - 32
 
 
 class Outputs:
@@ -163,7 +169,7 @@ class Outputs:
             raise ValueError(f"write_batch: {len(view)} bytes for {count} messages of {size}")
         if count == 0:
             return True
-        per = max(1, (self.ring.capacity // 2 - HEADER.size - _BATCH_HEAD.size) // (size + 8))
+        per = max(1, (_max_payload(self.ring.capacity) - _BATCH_HEAD.size) // (size + 8))
         spans = [(i, min(count, i + per)) for i in range(0, count, per)]
         with self._lock:
             if not self.lossless and not self.ring.fits(
@@ -212,7 +218,7 @@ class Outputs:
         while self.alive() and not self._closed:
             if self.ring.put(kind, flags, topic, time_ns, data):
                 return True
-            if len(data) + 32 > self.ring.capacity // 2:
+            if len(data) > _max_payload(self.ring.capacity):
                 return False             # may never fit
             time.sleep(0.0005)
             self._flush()
@@ -225,7 +231,7 @@ class Outputs:
         while self.alive() and not self._closed:
             if self.ring.put_parts(kind, flags, topic, time_ns, parts):
                 return True
-            if length + 32 > self.ring.capacity // 2:
+            if length > _max_payload(self.ring.capacity):
                 return False             # may never fit
             time.sleep(0.0005)
             self._flush()

@@ -292,8 +292,9 @@ class _ZstdAtLevel:
 
 
 def _zstd_level() -> None:
-    """Make mcap's writer compress chunks at ``ZSTD_LEVEL`` (once a process; left alone if
-    its module no longer calls ``zstandard.compress``)."""
+    """Make mcap's writer compress chunks at ``ZSTD_LEVEL``: for the whole process, every
+    mcap ``Writer`` in it (the first BagWriter with zstd does it, once; left alone if mcap's
+    module no longer calls ``zstandard.compress``)."""
     import mcap.writer as mw
     z = getattr(mw, "zstandard", None)
     if z is not None and not isinstance(z, _ZstdAtLevel) and hasattr(z, "compress"):
