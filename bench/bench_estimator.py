@@ -15,6 +15,9 @@ Recovery: the same motion (33 and 100 samples a cycle), one fault after 7 cycles
 the count of samples, and the chord lengths of travel, from the first good sample after the
 fault until the estimates are valid for good (0: the fault cost nothing); the bounds are in
 docs/estimation.md §5.4.
+
+Warm-up: the harmonic mode's first 3 s from rest at 1 and 5 kHz, with its refit spacing before
+a period is known as it is and as it was (every 8 samples), in the same run.
 """
 import math
 import time
@@ -131,6 +134,7 @@ def main():
                   f"{'<=' + format(TARGET_US, 'g'):>5} {ok}")
         print()
     worst_case(wing)
+    warm_up(wing)
     recovery_table(cfg_h, cfg_s, table, model)
 
 
@@ -165,6 +169,48 @@ def worst_case(wing, rates=(1000.0, 2000.0), seconds=20.0):
         p50, p99, p999 = np.percentile(dt, (50, 99, 99.9))
         print(f"{rate:10.0f} {2 * math.pi / w * rate:6.0f} {p50:8.1f} {p99:8.1f} {p999:9.1f} "
               f"{dt.max():8.1f} {int((dt > 300).sum()):>20d}")
+    print()
+
+
+# -- the warm-up: refits before a period is known --------------------------------------------
+def warm_up(wing, rates=(1000.0, 5000.0), seconds=3.0):
+    """The harmonic mode's first ``seconds`` of samples from rest (warm-up and lock), at the
+    node bench's case, with the refit spacing before a period is known as it is (1/32 of the
+    buffer, ``harmonic.WAITING_REFIT_DIVISOR``) and as it was (every 8 samples), in the same
+    run: the CPU time, its share of a core, the first valid estimate and the worst sample."""
+    from ullt_ros.estimation import harmonic
+    print(f"harmonic mode, the first {seconds:g} s from rest (U 1 m/s, heave h0* 0.5, k 0.4): "
+          f"refits before a period is known every 1/{harmonic.WAITING_REFIT_DIVISOR} of the "
+          f"buffer, against every 8 samples (as before)")
+    print(f"{'rate [Hz]':>10} {'spacing':>10} {'CPU s':>7} {'core %':>7} {'first valid':>12} "
+          f"{'worst ms':>9} {'CPU ratio':>10}")
+    u, k = 1.0, 0.4
+    w = 2 * k * u / CHORD
+    divisor = harmonic.WAITING_REFIT_DIVISOR
+    try:
+        for rate in rates:
+            cpu = {}
+            for label, d in (("every 8", 10**12), (f"1/{divisor}", divisor)):
+                harmonic.WAITING_REFIT_DIVISOR = d
+                est = LoadEstimator(EstimatorConfig(wing, speed=u, n_stations=N_ST,
+                                                    mode="harmonic"))
+                first, worst = None, 0.0
+                clock = time.perf_counter
+                t_all = clock()
+                for i in range(int(seconds * rate)):
+                    t = i / rate
+                    c0 = clock()
+                    e = est.update(t, 0.05 * math.cos(w * t))
+                    worst = max(worst, clock() - c0)
+                    if first is None and e.valid:
+                        first = i
+                cpu[label] = clock() - t_all
+                ratio = cpu[label] / cpu["every 8"]
+                print(f"{rate:10.0f} {label:>10} {cpu[label]:7.2f} "
+                      f"{cpu[label] / seconds:7.0%} {str(first):>12} {worst * 1e3:9.2f} "
+                      f"{ratio:10.2f}")
+    finally:
+        harmonic.WAITING_REFIT_DIVISOR = divisor
     print()
 
 
