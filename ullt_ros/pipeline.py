@@ -1,9 +1,11 @@
-"""One path for a sample, used by ``loads_node`` and by replay alike (no ROS import):
+"""The node's path for a sample (no ROS import):
 
     Sample --LoadEstimator.push--> LoadEstimate --> WingLoads bytes (+ WrenchStamped bytes)
 
-The node publishes and records these bytes; replay writes the same bytes to its bag, so a
-replay of a recorded bag gives bit-identical loads for the same samples.
+The node publishes and records these bytes. Replay takes the same path a block of samples at a
+time (``LoadEstimator.push_block``, ``messages.loads_block_bytes``), which gives the same
+estimates and bytes, bit for bit; so a replay of a recorded bag gives bit-identical loads for
+the same samples.
 """
 from __future__ import annotations
 

@@ -87,8 +87,9 @@ def _raw_loads(bag) -> dict[int, bytes]:
 
 
 def test_replay_reproduces_live_loads_bit_for_bit(full, live):
-    """The node and the replay run one pipeline: the replayed WingLoads bytes are the ones the
-    live node published for the same samples, byte for byte."""
+    """The node and the replay give the same estimates (``push``, ``push_block``): the
+    replayed WingLoads bytes are the ones the live node published for the same samples, byte
+    for byte."""
     code, out_dir, summary = full
     assert code == 0
     assert (out_dir / "loads_bag" / "metadata.yaml").is_file()
