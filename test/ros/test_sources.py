@@ -203,7 +203,13 @@ def test_a_stalled_node_keeps_its_source(ros):
         proc.stop()
     assert not any(s in answers for s in b_stamps), "the other source's samples were used"
     assert last["source_frame_id"] == "wing", last
-    assert int(last["rejected_other_source"]) >= 0.5 * (n - lead), last   # B was there
+    # B was there: its samples before the stall were refused as it came; of the stall's
+    # backlog, those the node skipped to catch up (load shedding, before any check: A's and
+    # B's alike) are not refused but counted as skipped
+    other, skipped = int(last["rejected_other_source"]), int(last.get("skipped_overload", 0))
+    numbers = dict(other=other, skipped=skipped, received=last.get("received"), n=n, lead=lead)
+    assert other >= 0.5 * both, numbers
+    assert other + skipped >= 0.5 * (n - lead), numbers
     # A's samples are answered but those the node skipped to catch up after the stall
     # (recorded and counted, not answered: the load shedding's design)
     missing = [i for i, s in enumerate(a_stamps) if s not in answers]
