@@ -249,7 +249,7 @@ def replay(records, values: dict, *, start=None, end=None, kinematics_topic=None
             j = used
             sc = eb.scalars
             rows = table[j:j + m]
-            for c, name in enumerate(("t", "CL", "CM", "CT", "CP", "lift", "moment", "speed")):
+            for c, name in enumerate(_COLUMNS[:8]):          # (the estimate's own columns)
                 rows[:, c] = sc[name][r]
             rows[:, 8] = eb.status[r]
             rows[:, 9] = eb.lev_warning[r]

@@ -18,7 +18,8 @@ from ullt_ros.estimation.sample import Sample
 
 __all__ = ["SampleBlock", "EstimateBlock", "ESTIMATE_SCALARS", "ESTIMATE_SPANS"]
 
-#: the float scalars of a ``LoadEstimate`` kept per row, and its per-section arrays
+#: the float scalars of a ``LoadEstimate`` kept per row, and its per-section arrays (in the
+#: order of WingLoads' arrays, ``formats.cdr.LOADS_ARRAYS``, which its encoders rely on)
 ESTIMATE_SCALARS = ("t", "CL", "CM", "lift", "moment", "speed", "k", "frequency", "CT", "CS",
                     "CT_loss", "CP", "thrust", "power")
 ESTIMATE_SPANS = ("cl", "cm", "lesp", "ct", "cs", "lesp_amplitude")

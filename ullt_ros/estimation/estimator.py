@@ -444,7 +444,8 @@ class LoadEstimator:
         assert isinstance(st, HarmonicTracker)
         last = self._last_ns
         iv = self._intervals
-        if (st.status & _RESYNC or self._pending is not None or last is None
+        if (not screen["ok"][i] or st.status & _RESYNC or self._pending is not None
+                or last is None
                 or (self._max_gap_ns is None and len(iv) < GAP_MIN_INTERVALS)):
             return 0
         end = min(len(block), i + st.steps_before_refit)

@@ -151,8 +151,8 @@ class HarmonicTracker:
             self._since_fit = 0
         om = self._omega
         k = om * self.cbar / (2 * U) if om == om else math.nan
-        if self._Z is None or self._M is None or self._status:
-            return None, self._status or int(Status.WARMING_UP), k
+        if self._Z is None or self._M is None or self._status:     # (= ``status``, inline:
+            return None, self._status or int(Status.WARMING_UP), k  # the node's hot path)
         e = np.exp(self._inh * (om * (t - self._t_ref)))        # e^{i n omega (t - t_ref)}
         y = self._M.dot(e.view(float))                            # (= Re of [Z; QD] e)
         n_out = self._Z.shape[0]

@@ -13,7 +13,8 @@ import struct
 
 import numpy as np
 
-__all__ = ["Kinematics", "decode_kinematics", "decode_kinematics_fields", "encode_loads",
+__all__ = ["Kinematics", "decode_kinematics", "decode_kinematics_fields",
+           "decode_kinematics_block", "encode_loads",
            "encode_loads_block", "encode_wrench", "encode_model", "header_stamp", "restamped",
            "LOADS_SCALARS", "LOADS_ARRAYS"]
 
@@ -50,17 +51,44 @@ class Kinematics:
          self.pitch_pivot) = values
 
 
-def decode_kinematics_fields(data: bytes) -> tuple[int, int, str, tuple]:
-    """(header.stamp.sec, header.stamp.nanosec, header.frame_id, the 11 float64 fields in
-    message order) of a serialized ullt_msgs/WingKinematics; ValueError or struct.error for
-    bytes that are not one."""
+def _kinematics_layout(data: bytes) -> tuple[int, int, int, int]:
+    """(sec, nanosec, the frame_id's end, the offset of the 11 float64 fields) of a
+    serialized WingKinematics; ValueError or struct.error for bytes that are not one."""
     if len(data) < 16 or data[:2] != b"\x00\x01":
         raise ValueError("not a little-endian CDR message")
     sec, nanosec, n = _HEAD.unpack_from(data, 4)
     end = 16 + n                              # offset 12 (+4 encapsulation) + string bytes
-    frame = data[16:end - 1].decode() if n else ""
-    pos = 4 + ((end - 4 + 7) & ~7)            # float64 aligned to 8 in the CDR body
+    return sec, nanosec, end, 4 + ((end - 4 + 7) & ~7)   # float64 aligned to 8 in the body
+
+
+def decode_kinematics_fields(data: bytes) -> tuple[int, int, str, tuple]:
+    """(header.stamp.sec, header.stamp.nanosec, header.frame_id, the 11 float64 fields in
+    message order) of a serialized ullt_msgs/WingKinematics; ValueError or struct.error for
+    bytes that are not one."""
+    sec, nanosec, end, pos = _kinematics_layout(data)
+    frame = data[16:end - 1].decode() if end > 16 else ""
     return sec, nanosec, frame, _KIN_VALUES.unpack_from(data, pos)
+
+
+def decode_kinematics_block(datas: list) -> tuple[np.ndarray, np.ndarray, str, np.ndarray] | None:
+    """``decode_kinematics_fields`` of many messages at once: (sec (m,) int64, nanosec (m,)
+    int64, the frame_id, the fields (m, 11)). None unless every message has the first one's
+    length, encapsulation and frame_id (padding may differ: rmw leaves it uninitialised);
+    ValueError or struct.error if the first is not a WingKinematics."""
+    first = datas[0]
+    frame = decode_kinematics_fields(first)[2]
+    _, _, end, pos = _kinematics_layout(first)
+    size = len(first)
+    if any(len(d) != size for d in datas):
+        return None
+    a = np.frombuffer(b"".join(datas), np.uint8).reshape(len(datas), size)
+    if not (a[:, :4] == a[0, :4]).all() or not (a[:, 12:end] == a[0, 12:end]).all():
+        return None
+    head = np.ascontiguousarray(a[:, 4:12]).view("<i4")
+    sec = head[:, 0].astype(np.int64)
+    nanosec = head[:, 1].view("<u4").astype(np.int64)
+    values = np.ascontiguousarray(a[:, pos:pos + _KIN_VALUES.size]).view("<f8")
+    return sec, nanosec, frame, values
 
 
 def decode_kinematics(data: bytes) -> Kinematics:
@@ -170,16 +198,21 @@ def restamped(data: bytes, stamp_ns: int) -> bytes:
     return bytes(buf)
 
 
+def _loads_layout(key: tuple) -> _LoadsLayout:
+    """The layout of ``key`` = (frame_id, array sizes, flag count), made and cached (at most
+    257 kept: garbage frame ids cannot grow the cache)."""
+    if len(_LAYOUTS) > 256:
+        _LAYOUTS.clear()
+    lay = _LAYOUTS[key] = _LoadsLayout(*key)
+    return lay
+
+
 def encode_loads(sec: int, nanosec: int, frame_id: str, *, mode: int, scalars, arrays,
                  lev_flags, lev_warning: bool, status: int, valid: bool) -> bytes:
     """Serialize a ullt_msgs/WingLoads: ``scalars`` are the values of ``LOADS_SCALARS`` in
     order, ``arrays`` float sequences in the order of ``LOADS_ARRAYS``."""
     key = (frame_id, tuple([len(a) for a in arrays]), len(lev_flags))
-    lay = _LAYOUTS.get(key)
-    if lay is None:
-        if len(_LAYOUTS) > 256:
-            _LAYOUTS.clear()
-        lay = _LAYOUTS[key] = _LoadsLayout(frame_id, key[1], key[2])
+    lay = _LAYOUTS.get(key) or _loads_layout(key)
     buf = bytearray(lay.template)
     _STAMP.pack_into(buf, lay.head, sec, nanosec)
     buf[lay.mode] = mode
@@ -208,11 +241,7 @@ def encode_loads_block(stamp_ns, frame_id: str, *, mode: int, scalars, arrays, l
     m = stamp_ns.size
     lev_flags = np.asarray(lev_flags, dtype=bool).reshape(m, -1)
     key = (frame_id, tuple([int(a.shape[1]) for a in arrays]), int(lev_flags.shape[1]))
-    lay = _LAYOUTS.get(key)
-    if lay is None:
-        if len(_LAYOUTS) > 256:
-            _LAYOUTS.clear()
-        lay = _LAYOUTS[key] = _LoadsLayout(frame_id, key[1], key[2])
+    lay = _LAYOUTS.get(key) or _loads_layout(key)
     size = len(lay.template)
     buf = np.tile(np.frombuffer(lay.template, _U8), (m, 1))
 

@@ -8,14 +8,16 @@ recorded as they are.
 from __future__ import annotations
 
 import math
+import operator
 
 import numpy as np
 
 from ullt_ros.estimation.estimator import LoadEstimate, ModelInfo
 from ullt_ros.estimation.sample import NS_PER_S, RejectedSample, Sample, stamp_ns
-from ullt_ros.estimation.block import EstimateBlock, SampleBlock
-from ullt_ros.formats.cdr import (LOADS_ARRAYS, LOADS_SCALARS, decode_kinematics_fields,
-                                  encode_loads, encode_loads_block, encode_model)
+from ullt_ros.estimation.block import ESTIMATE_SPANS, EstimateBlock, SampleBlock
+from ullt_ros.formats.cdr import (LOADS_ARRAYS, LOADS_SCALARS, decode_kinematics_block,
+                                  decode_kinematics_fields, encode_loads, encode_loads_block,
+                                  encode_model)
 
 __all__ = ["kinematics_sample", "kinematics_sample_cdr", "kinematics_block_cdr",
            "joint_state_sample", "loads_bytes", "loads_block_bytes", "invalid_loads_bytes",
@@ -58,30 +60,15 @@ def kinematics_block_cdr(datas: list) -> tuple[SampleBlock, np.ndarray] | None:
     the samples, the mask of the messages in it: False for a stamp whose nanosec is not below
     1e9, refused as ``bad_stamp``). None unless every message has the first one's length,
     encapsulation and frame_id (then decode them one by one)."""
-    if not datas:
+    got = decode_kinematics_block(datas) if datas else None
+    if got is None:
         return None
-    first = datas[0]
-    frame = decode_kinematics_fields(first)[2]                      # (raises for garbage)
-    size = len(first)
-    if any(len(d) != size for d in datas):
-        return None
-    a = np.frombuffer(b"".join(datas), np.uint8).reshape(len(datas), size)
-    end = 16 + int.from_bytes(first[12:16], "little")               # the frame_id's end
-    if not (a[:, :4] == a[0, :4]).all() or not (a[:, 12:end] == a[0, 12:end]).all():
-        return None
-    pos = 4 + ((end - 4 + 7) & ~7)
-    if pos + 88 > size:
-        return None
-
-    def col(off: int, dtype: str, k: int = 1) -> np.ndarray:
-        return np.ascontiguousarray(a[:, off:off + 8 * k if dtype == "<f8" else off + 4]
-                                    ).view(dtype).reshape(len(datas), -1)
-    nanosec = col(8, "<u4")[:, 0].astype(np.int64)
+    sec, nanosec, frame, v = got
     ok = nanosec < NS_PER_S
-    v = col(pos, "<f8", 11)[ok]
-    stamps = col(4, "<i4")[:, 0].astype(np.int64)[ok] * NS_PER_S + nanosec[ok]
-    block = SampleBlock(stamps, v[:, 1].copy(), v[:, 2].copy(), v[:, 3].copy(), v[:, 0].copy(),
-                        v[:, 4:7].copy(), v[:, 7:10].copy(), v[:, 10].copy(), frame)
+    v = v[ok]
+    block = SampleBlock(sec[ok] * NS_PER_S + nanosec[ok], v[:, 1].copy(), v[:, 2].copy(),
+                        v[:, 3].copy(), v[:, 0].copy(), v[:, 4:7].copy(), v[:, 7:10].copy(),
+                        v[:, 10].copy(), frame)
     return block, ok
 
 
@@ -115,23 +102,25 @@ def _split(ns: int) -> tuple[int, int]:
     return divmod(int(ns), NS_PER_S)
 
 
+#: the ``LoadEstimate`` names of the WingLoads scalars (``LOADS_SCALARS``) and arrays
+#: (``LOADS_ARRAYS``), in message order: one place for both encoders
+_ESTIMATE_OF_SCALAR = ("CL", "CM", "CT", "CS", "CT_loss", "CP", "lift", "moment", "thrust",
+                       "power", "speed", "k")
+_ESTIMATE_OF_ARRAY = ESTIMATE_SPANS
+_scalars_of = operator.attrgetter(*_ESTIMATE_OF_SCALAR)
+_arrays_of = operator.attrgetter(*_ESTIMATE_OF_ARRAY)
+
+
 def loads_bytes(e: LoadEstimate, frame_id: str) -> bytes:
     """Serialized ullt_msgs/WingLoads of an estimate (stamped with its sample's stamp)."""
     sec, nsec = _split(e.stamp_ns)
     assert e.info is not None, "an estimate of a LoadEstimator carries its ModelInfo"
-    scalars = (e.CL, e.CM, e.CT, e.CS, e.CT_loss, e.CP, e.lift, e.moment, e.thrust, e.power,
-               e.speed, e.k)
-    arrays = (e.cl, e.cm, e.lesp, () if e.ct is None else e.ct, () if e.cs is None else e.cs,
-              () if e.lesp_amplitude is None else e.lesp_amplitude)
-    return encode_loads(sec, nsec, frame_id, mode=MODE_CODES[e.info.mode], scalars=scalars,
-                        arrays=arrays, lev_flags=e.lev_flags, lev_warning=e.lev_warning,
-                        status=int(e.status), valid=e.valid)
-
-
-#: the ``LoadEstimate`` names of the WingLoads scalars (``LOADS_SCALARS``), in order
-_ESTIMATE_OF_SCALAR = ("CL", "CM", "CT", "CS", "CT_loss", "CP", "lift", "moment", "thrust",
-                       "power", "speed", "k")
-_ESTIMATE_OF_ARRAY = ("cl", "cm", "lesp", "ct", "cs", "lesp_amplitude")
+    cl, cm, lesp, ct, cs, amp = _arrays_of(e)                   # (None: an empty array)
+    arrays = (cl, cm, lesp, () if ct is None else ct, () if cs is None else cs,
+              () if amp is None else amp)
+    return encode_loads(sec, nsec, frame_id, mode=MODE_CODES[e.info.mode],
+                        scalars=_scalars_of(e), arrays=arrays, lev_flags=e.lev_flags,
+                        lev_warning=e.lev_warning, status=int(e.status), valid=e.valid)
 
 
 def loads_block_bytes(b: EstimateBlock, frame_id: str, mode: str):

@@ -144,16 +144,11 @@ class Outputs:
         """Queue one message (a copy); False if it was dropped (ring full, process gone)."""
         with self._lock:
             if self.ring.put(_MESSAGE, flags, topic, time_ns, data):
-                if self.ring.head - self._committed >= _COMMIT_BYTES \
-                        or time.monotonic_ns() - self._last_commit >= self._commit_ns:
-                    self._flush()
+                self._commit_if_due()
                 return True
             if self.lossless and self._wait_put(_MESSAGE, flags, topic, time_ns, data):
                 return True
-            if flags & BAG:
-                self.dropped_bag += 1
-            if flags & RERUN:
-                self.dropped_rerun += 1
+            self._dropped(flags, 1)
             return False
 
     def write_batch(self, topic: int, data, size: int, times_ns, flags: int) -> bool:
@@ -182,13 +177,17 @@ class Outputs:
                 t = int(times[i])
                 if self.ring.put_parts(_BATCH, flags, topic, t, parts) or (
                         self.lossless and self._wait_put_parts(_BATCH, flags, topic, t, parts)):
-                    if self.ring.head - self._committed >= _COMMIT_BYTES \
-                            or time.monotonic_ns() - self._last_commit >= self._commit_ns:
-                        self._flush()
+                    self._commit_if_due()
                 else:
                     self._dropped(flags, j - i)
                     ok = False
             return ok
+
+    def _commit_if_due(self) -> None:
+        """(with the lock held) Publish the head once enough bytes or time have gathered."""
+        if self.ring.head - self._committed >= _COMMIT_BYTES \
+                or time.monotonic_ns() - self._last_commit >= self._commit_ns:
+            self._flush()
 
     def _dropped(self, flags: int, count: int) -> None:
         if flags & BAG:
@@ -213,19 +212,12 @@ class Outputs:
             self._closed = True
 
     def _wait_put(self, kind, flags, topic, time_ns, data) -> bool:
-        """(with the lock held)"""
-        self._flush()
-        while self.alive() and not self._closed:
-            if self.ring.put(kind, flags, topic, time_ns, data):
-                return True
-            if len(data) > _max_payload(self.ring.capacity):
-                return False             # may never fit
-            time.sleep(0.0005)
-            self._flush()
-        return False
+        """(with the lock held) Wait for room for one record (lossless)."""
+        return self._wait_put_parts(kind, flags, topic, time_ns, (data,))
 
     def _wait_put_parts(self, kind, flags, topic, time_ns, parts) -> bool:
-        """(with the lock held) ``_wait_put`` of a record in parts (``Ring.put_parts``)."""
+        """(with the lock held) Wait for room for a record in parts (``Ring.put_parts``);
+        False if the process is gone or the record may never fit."""
         self._flush()
         length = sum(memoryview(p).nbytes for p in parts)
         while self.alive() and not self._closed:

@@ -16,6 +16,7 @@ raises into the caller.
 """
 from __future__ import annotations
 
+import functools
 import json
 import os
 import queue
@@ -301,22 +302,18 @@ def _zstd_level() -> None:
         mw.zstandard = _ZstdAtLevel(z)              # type: ignore[assignment]
 
 
-_BULK_INDEX: list = []
-
-
+@functools.cache
 def _bulk_index(message_index, opcode):
     """mcap's ``MessageIndex`` whose ``write`` packs its (log_time, offset) records with numpy
     in one write: the bytes of ``MessageIndex.write``, without its two calls a message."""
-    if not _BULK_INDEX:
-        class BulkMessageIndex(message_index):
-            def write(self, stream):
-                stream.start_record(opcode.MESSAGE_INDEX)
-                stream.write2(self.channel_id)
-                stream.write4(len(self.records) * 16)
-                stream.write(np.array(self.records, dtype="<u8").reshape(-1).tobytes())
-                stream.finish_record()
-        _BULK_INDEX.append(BulkMessageIndex)
-    return _BULK_INDEX[0]
+    class BulkMessageIndex(message_index):
+        def write(self, stream):
+            stream.start_record(opcode.MESSAGE_INDEX)
+            stream.write2(self.channel_id)
+            stream.write4(len(self.records) * 16)
+            stream.write(np.array(self.records, dtype="<u8").reshape(-1).tobytes())
+            stream.finish_record()
+    return BulkMessageIndex
 
 
 def _append_messages(writer, channel_id: int, sequence: int, view: memoryview, size: int,

@@ -187,12 +187,6 @@ def decode_loads(data: bytes) -> LoadsFrame:
                       struct.unpack_from("<H", data, lay.status)[0], bool(data[lay.status + 2]))
 
 
-def _decode_run(datas: list, lay: _Layout) -> dict | None:
-    """Columns of consecutive WingLoads of one layout (None if they do not share it)."""
-    return _decode_block(np.frombuffer(b"".join(datas), np.uint8).reshape(len(datas),
-                                                                          lay.length), lay)
-
-
 def _decode_block(a: np.ndarray, lay: _Layout) -> dict | None:
     """Columns of WingLoads of one layout, the rows of ``a`` (k, lay.length) uint8 (None if
     they do not share it)."""
@@ -388,7 +382,7 @@ class RerunLog:
 
     def log_loads(self, datas) -> None:
         """Log serialized ullt_msgs/WingLoads (what the node publishes): one message or a
-        list, decoded as columns (consecutive messages of one layout at once)."""
+        list, decoded as columns (consecutive messages of one length at once)."""
         if self.rec is None:
             return
         datas = [datas] if isinstance(datas, (bytes, bytearray)) else list(datas)
@@ -397,19 +391,14 @@ class RerunLog:
             j = i + 1
             while j < len(datas) and len(datas[j]) == len(datas[i]):
                 j += 1
-            lay = _Layout.of(datas[i])
-            cols = _decode_run(datas[i:j], lay)
-            if cols is None:                              # same length, other layout
-                j = i + 1
-                cols = _decode_run(datas[i:j], lay)
-            if cols is not None:
-                self._append(cols)
+            self.log_loads_block(b"".join(datas[i:j]), len(datas[i]))
             i = j
 
     def log_loads_block(self, data, size: int) -> None:
         """Log serialized ullt_msgs/WingLoads of ``size`` bytes each, back to back in the
-        bytes-like ``data`` (a batch of the output process): what ``log_loads`` of the
-        messages gives, decoded as columns from the buffer itself."""
+        bytes-like ``data`` (a batch of the output process), decoded as columns from the
+        buffer itself: at once while they share the first one's layout; where one does not
+        (the same length, another layout), it alone, then on from the next."""
         if self.rec is None:
             return
         buf = memoryview(data).cast("B")
@@ -417,11 +406,15 @@ class RerunLog:
         if k == 0:
             return
         a = np.frombuffer(buf, np.uint8, k * size).reshape(k, size)
-        cols = _decode_block(a, _Layout.of(bytes(a[0])))
-        if cols is None:                  # messages of other layouts (of that length): one
-            self.log_loads([bytes(row) for row in a])          # by one, as log_loads does
-        else:
-            self._append(cols)
+        i = 0
+        while i < k:
+            lay = _Layout.of(bytes(a[i]))
+            cols, step = _decode_block(a[i:], lay), k - i
+            if cols is None:
+                cols, step = _decode_block(a[i:i + 1], lay), 1
+            if cols is not None:
+                self._append(cols)
+            i += step
 
     def log_model(self, data: bytes) -> None:
         """Take the stations and LESP_crit of a serialized ullt_msgs/WingModel."""

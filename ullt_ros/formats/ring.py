@@ -89,39 +89,23 @@ class Ring:
     def put(self, kind: int, flags: int, topic: int, time_ns: int, data) -> bool:
         """Copy one record in; False (nothing written) if the ring has no room for it."""
         n = HEADER.size + len(data)
-        size = (n + 7) & ~7
-        head, cap = self.head, self.capacity
-        off = head % cap
-        to_end = cap - off
-        need = size if size <= to_end else size + to_end
-        if head + need - self._tail_seen > cap:
-            self._tail_seen = int(self._tail[0])
-            if head + need - self._tail_seen > cap:
-                return False
-        if size > to_end:
-            _LEN.pack_into(self._buf, off, 0)                  # wrap marker
-            head += to_end
-            off = 0
+        r = self._reserve(n)
+        if r is None:
+            return False
+        off, head = r
         HEADER.pack_into(self._buf, off, n, kind, flags, topic, time_ns)
         self._buf[off + HEADER.size:off + n] = data
-        self.head = head + size
+        self.head = head + ((n + 7) & ~7)
         return True
 
     def put_parts(self, kind: int, flags: int, topic: int, time_ns: int, parts) -> bool:
         """``put`` of the payload ``b"".join(parts)`` (bytes-likes), copied in part by part."""
         views = [memoryview(p).cast("B") for p in parts]
         n = HEADER.size + sum(len(v) for v in views)
-        need, wrap = self._need(n)
-        head, cap = self.head, self.capacity
-        if head + need - self._tail_seen > cap:
-            self._tail_seen = int(self._tail[0])
-            if head + need - self._tail_seen > cap:
-                return False
-        off = head % cap
-        if wrap:
-            _LEN.pack_into(self._buf, off, 0)                  # wrap marker
-            head += cap - off
-            off = 0
+        r = self._reserve(n)
+        if r is None:
+            return False
+        off, head = r
         HEADER.pack_into(self._buf, off, n, kind, flags, topic, time_ns)
         pos = off + HEADER.size
         for v in views:
@@ -129,6 +113,21 @@ class Ring:
             pos += len(v)
         self.head = head + ((n + 7) & ~7)
         return True
+
+    def _reserve(self, n: int) -> tuple[int, int] | None:
+        """Room for a record of ``n`` bytes: (the offset to write it at, the position it
+        starts at), after a wrap marker if it would cross the end; None if there is none."""
+        need, wrap = self._need(n)
+        head, cap = self.head, self.capacity
+        if head + need - self._tail_seen > cap:
+            self._tail_seen = int(self._tail[0])
+            if head + need - self._tail_seen > cap:
+                return None
+        off = head % cap
+        if wrap:
+            _LEN.pack_into(self._buf, off, 0)                  # wrap marker
+            return 0, head + cap - off
+        return off, head
 
     def _need(self, n: int, head: int | None = None) -> tuple[int, bool]:
         """(bytes of ring a record of ``n`` bytes at ``head`` takes, whether it wraps)."""
